@@ -1,0 +1,1 @@
+"""Builders that wire sonographer's LeafSystems and the iiwa MultibodyPlant into Diagrams."""

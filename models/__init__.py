@@ -1,0 +1,1 @@
+"""Learned models: reward networks (PTR, GPSR, MI-GPSR), MINE, training loops and checkpoints."""

@@ -1,0 +1,5 @@
+import sys
+
+from sonographer.cli import main
+
+sys.exit(main())

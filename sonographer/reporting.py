@@ -1,0 +1,74 @@
+"""JSON reports and safe output files.
+
+Every result the CLI produces is also written as a JSON report.  Files are written atomically (a
+temporary file in the same folder, then a rename) so that an interrupted run never leaves a truncated
+file behind, and :func:`check_output_path` refuses to write over an input of the same run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from sonographer.errors import SonographerError
+
+
+def _to_jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _to_jsonable(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Writes ``data`` to ``path`` atomically, creating parent folders; returns the path."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as error:
+        raise SonographerError(f"cannot write {path}: {error.strerror}") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_json_report(path: str | os.PathLike, report: dict[str, Any]) -> Path:
+    """Writes ``report`` as indented JSON (NaN and inf become null) atomically."""
+    text = json.dumps(_to_jsonable(report), indent=2, sort_keys=False) + "\n"
+    return atomic_write_bytes(path, text.encode())
+
+
+def check_output_path(output: str | os.PathLike, inputs: Iterable[str | os.PathLike] = ()) -> Path:
+    """Returns ``output`` as a Path after checking it is not one of ``inputs`` (never lose user data)."""
+    output = Path(output)
+    for candidate in inputs:
+        candidate = Path(candidate)
+        if candidate.exists() and output.exists() and os.path.samefile(candidate, output):
+            raise SonographerError(f"output {output} is also an input; choose another output path")
+    if output.exists() and output.is_dir():
+        raise SonographerError(f"output {output} is a folder; give a file path")
+    return output

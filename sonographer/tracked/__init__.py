@@ -1,0 +1,1 @@
+"""Tracked ultrasound data: PLUS sequence files, volumes, and 3D compounding (pure numpy)."""

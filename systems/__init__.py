@@ -1,0 +1,1 @@
+"""Drake LeafSystems of sonographer: thin adapters around the pure algorithms, with documented ports."""
