@@ -1,0 +1,407 @@
+"""The coarse planner: score virtual slices of the compounded volume and pick the best probe pose.
+
+Paper, "Coarse Positioning of US Probe": virtual probe poses ``(x, y, R_z, R_x)`` on a grid over the
+volume's x-y footprint (3 mm steps), ``R_z`` from 0 to 180 degrees and ``R_x`` from -30 to 30 degrees
+(5 degree steps); a pose is kept only when its probe line (the footprint, ``PROBE_WIDTH_M`` long along the
+probe's long axis) lies fully inside the projection mask ``M_v``; every kept pose is sliced from the
+volume and scored by the reward model; the 4-D reward field is smoothed with a moving window; the kept
+pose with the best smoothed reward is the coarse pose.
+
+Pose grid: ``x, y`` in the volume's reference frame (metres), ``rz, rx`` the pose-vector angles of
+:func:`sonographer.geometry.probe_pose_from_vector` (radians), the probe face at height ``surface_z_m``
+and ``ry = 0``.  The field is indexed ``[ix, iy, irz, irx]``.
+
+How ``R_z`` wraps: the pose ``(x, y, rz + 180 deg, rx)`` images the same plane as ``(x, y, rz, -rx)``
+(mirrored left-right).  When the ``R_z`` grid covers exactly one half turn and the ``R_x`` grid is
+symmetric about 0, the smoothing window therefore continues past ``rz = 180 - step`` into ``rz = 0`` with
+``rx`` mirrored (and past 0 into 175 the same way); otherwise the ``R_z`` axis is not wrapped.  This
+assumes the reward of an image and of its mirror image are alike (true for the symmetric standard views
+here: a longitudinal vessel, a centred organ); set ``wrap_rz: false`` to turn it off.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy import ndimage
+
+from sonographer.errors import DataError, SonographerError
+from sonographer.geometry import PROBE_WIDTH_M, R_DOWN, ImageGeometry
+from sonographer.tracked.volume import ProjectionMask, Volume
+
+PoseRewardFn = Callable[[np.ndarray], np.ndarray]
+"""Maps probe poses ``X_RefI`` (B, 4, 4) to rewards (B,)."""
+
+
+@dataclass
+class CoarsePlannerConfig:
+    """The virtual-pose grid and smoothing of the coarse planner (YAML section ``planner``).
+
+    Attributes:
+        xy_step_mm: grid step in x and y, mm (paper: 3).
+        rz_min_deg, rz_max_deg, rz_step_deg: R_z range [min, max) and step, degrees (paper: 0, 180, 5;
+            180 itself is the plane of 0 mirrored, so it is left out).
+        rx_min_deg, rx_max_deg, rx_step_deg: R_x range [min, max] and step, degrees (paper: -30, 30, 5).
+        window: moving-window size in cells along (x, y, R_z, R_x); odd numbers; 1 = no smoothing.
+        wrap_rz: continue the window across R_z = 0/180 with R_x mirrored (see the module docstring).
+        batch_size: images sliced and scored per batch.
+        margin_mm: keep poses whose probe line lies inside M_v shrunk by this much (0 = paper's rule).
+    """
+
+    xy_step_mm: float = 3.0
+    rz_min_deg: float = 0.0
+    rz_max_deg: float = 180.0
+    rz_step_deg: float = 5.0
+    rx_min_deg: float = -30.0
+    rx_max_deg: float = 30.0
+    rx_step_deg: float = 5.0
+    window: list[int] = field(default_factory=lambda: [3, 3, 3, 3])
+    wrap_rz: bool = True
+    batch_size: int = 256
+    margin_mm: float = 0.0
+
+    def validate(self) -> None:
+        """Raises :class:`SonographerError` for impossible values."""
+        if not self.xy_step_mm > 0 or not self.rz_step_deg > 0 or not self.rx_step_deg > 0:
+            raise SonographerError("planner steps (xy_step_mm, rz_step_deg, rx_step_deg) must be positive")
+        if not self.rz_max_deg > self.rz_min_deg or not self.rx_max_deg >= self.rx_min_deg:
+            raise SonographerError("planner ranges need rz_max_deg > rz_min_deg and rx_max_deg >= rx_min_deg")
+        if len(self.window) != 4 or any(int(w) < 1 or int(w) % 2 == 0 for w in self.window):
+            raise SonographerError(f"planner window must be 4 odd positive cell counts, got {self.window}")
+        if self.batch_size < 1:
+            raise SonographerError("planner batch_size must be at least 1")
+
+
+@dataclass
+class PoseGrid:
+    """The candidate grid: axes and which cells are valid.
+
+    Attributes:
+        xs, ys: (nx,), (ny,) probe-centre coordinates in the reference frame, metres.
+        rzs, rxs: (nrz,), (nrx,) angles, radians.
+        surface_z_m: height of the probe face for every candidate, metres.
+        valid: bool (nx, ny, nrz, nrx): the probe line lies inside M_v.
+    """
+
+    xs: np.ndarray
+    ys: np.ndarray
+    rzs: np.ndarray
+    rxs: np.ndarray
+    surface_z_m: float
+    valid: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        """(nx, ny, nrz, nrx)."""
+        return self.valid.shape
+
+    def vectors(self, index: np.ndarray) -> np.ndarray:
+        """Pose vectors (N, 6) ``(x, y, z, rx, ry, rz)`` of grid indices (N, 4) ``[ix, iy, irz, irx]``."""
+        index = np.atleast_2d(index)
+        out = np.zeros((len(index), 6))
+        out[:, 0] = self.xs[index[:, 0]]
+        out[:, 1] = self.ys[index[:, 1]]
+        out[:, 2] = self.surface_z_m
+        out[:, 3] = self.rxs[index[:, 3]]
+        out[:, 5] = self.rzs[index[:, 2]]
+        return out
+
+    def poses(self, index: np.ndarray) -> np.ndarray:
+        """Probe poses ``X_RefI`` (N, 4, 4) of grid indices (N, 4)."""
+        return poses_from_vectors(self.vectors(index))
+
+
+def poses_from_vectors(vectors: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`probe_pose_from_vector`: (N, 6) pose vectors -> (N, 4, 4) transforms."""
+    v = np.atleast_2d(np.asarray(vectors, dtype=float))
+    n = len(v)
+
+    def rot(axis: int, angle: np.ndarray) -> np.ndarray:
+        c, s = np.cos(angle), np.sin(angle)
+        i, j = [(1, 2), (2, 0), (0, 1)][axis]
+        R = np.zeros((n, 3, 3))
+        R[:, axis, axis] = 1.0
+        R[:, i, i] = c
+        R[:, j, j] = c
+        R[:, i, j] = -s
+        R[:, j, i] = s
+        return R
+
+    R = rot(2, v[:, 5]) @ R_DOWN @ rot(0, v[:, 3]) @ rot(1, v[:, 4])
+    out = np.zeros((n, 4, 4))
+    out[:, :3, :3] = R
+    out[:, :3, 3] = v[:, :3]
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def _axis(lo: float, hi: float, step: float, include_hi: bool) -> np.ndarray:
+    n = int(np.floor((hi - lo) / step + 1e-9)) + 1
+    values = lo + step * np.arange(n)
+    if not include_hi and n > 1 and abs(values[-1] - hi) < 1e-9 * max(1.0, abs(hi)):
+        values = values[:-1]
+    return values
+
+
+def probe_line_points(x: np.ndarray, y: np.ndarray, rz: np.ndarray, width_m: float = PROBE_WIDTH_M,
+                      n_samples: int = 16) -> np.ndarray:
+    """Points (..., n_samples, 2) along the footprint line of probes at (x, y) with long axis at angle rz.
+
+    The long axis of a pose vector with ``rx = ry = 0`` is ``(cos rz, sin rz)`` in the x-y plane; tilting
+    about the long axis (``rx``) does not move the footprint line.
+    """
+    s = np.linspace(-width_m / 2, width_m / 2, n_samples)
+    x, y, rz = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float), np.asarray(rz, float))
+    px = x[..., None] + np.cos(rz)[..., None] * s
+    py = y[..., None] + np.sin(rz)[..., None] * s
+    return np.stack([px, py], axis=-1)
+
+
+def line_inside_mask(mask: ProjectionMask, x: np.ndarray, y: np.ndarray, rz: np.ndarray,
+                     width_m: float = PROBE_WIDTH_M) -> np.ndarray:
+    """True where the probe line of length ``width_m`` centred at (x, y) at angle rz lies fully in ``mask``.
+
+    Samples the line at half the mask's cell size (so no cell along it is skipped) and looks each sample
+    up with :meth:`ProjectionMask.contains`.  Shapes of x, y, rz broadcast; returns that shape.
+    """
+    n_samples = max(2, int(np.ceil(width_m / (0.5 * float(np.min(mask.spacing_m))))) + 1)
+    pts = probe_line_points(x, y, rz, width_m, n_samples)
+    return mask.contains(pts).all(axis=-1)
+
+
+def make_pose_grid(mask: ProjectionMask, config: CoarsePlannerConfig, surface_z_m: float,
+                   width_m: float = PROBE_WIDTH_M) -> PoseGrid:
+    """Builds the candidate grid over the bounding box of ``mask`` and marks the valid cells.
+
+    Raises:
+        DataError: when the mask is empty or no probe line fits inside it.
+    """
+    config.validate()
+    m = np.asarray(mask.mask, dtype=bool)
+    if margin := config.margin_mm * 1e-3:
+        cells = max(1, int(np.ceil(margin / float(np.min(mask.spacing_m)))))
+        m = ndimage.binary_erosion(m, iterations=cells, border_value=0)
+        mask = ProjectionMask(mask=m, origin_m=mask.origin_m, spacing_m=mask.spacing_m)
+    if not m.any():
+        raise DataError("the volume's projection mask M_v is empty: the sweep covered no voxel")
+    jj, ii = np.nonzero(m)
+    lo = mask.origin_m + np.array([ii.min(), jj.min()]) * mask.spacing_m
+    hi = mask.origin_m + np.array([ii.max(), jj.max()]) * mask.spacing_m
+    step = config.xy_step_mm * 1e-3
+    xs = _axis(lo[0], hi[0], step, True)
+    ys = _axis(lo[1], hi[1], step, True)
+    rzs = np.deg2rad(_axis(config.rz_min_deg, config.rz_max_deg, config.rz_step_deg, False))
+    rxs = np.deg2rad(_axis(config.rx_min_deg, config.rx_max_deg, config.rx_step_deg, True))
+    X, Y, RZ = np.meshgrid(xs, ys, rzs, indexing="ij")
+    inside = line_inside_mask(mask, X, Y, RZ, width_m)
+    if not inside.any():
+        raise DataError(f"no virtual probe line of {width_m * 1e3:.1f} mm fits inside the volume's mask M_v "
+                        f"({m.sum()} cells); sweep a larger region")
+    valid = np.repeat(inside[..., None], len(rxs), axis=-1)
+    return PoseGrid(xs=xs, ys=ys, rzs=rzs, rxs=rxs, surface_z_m=float(surface_z_m), valid=valid)
+
+
+def _rz_wraps(grid: PoseGrid, config: CoarsePlannerConfig) -> bool:
+    if not config.wrap_rz or len(grid.rzs) < 2:
+        return False
+    span = config.rz_max_deg - config.rz_min_deg
+    steps = span / config.rz_step_deg
+    symmetric = np.allclose(grid.rxs, -grid.rxs[::-1], atol=1e-9)
+    return abs(span - 180.0) < 1e-6 and abs(steps - round(steps)) < 1e-6 and symmetric
+
+
+def smooth_reward_field(field_: np.ndarray, valid: np.ndarray, window: tuple[int, int, int, int],
+                        wrap_rz: bool) -> np.ndarray:
+    """Moving-window mean of a 4-D reward field over its valid cells.
+
+    Args:
+        field_: float (nx, ny, nrz, nrx) rewards (values at invalid cells are ignored).
+        valid: bool, same shape.
+        window: odd cell counts along each axis.
+        wrap_rz: continue the window circularly along R_z with R_x mirrored at the seam.
+
+    Returns:
+        float array, same shape: at each valid cell the mean reward of the valid cells in its window
+        (NaN at invalid cells).  Normalised convolution: cells outside the grid or invalid do not count.
+    """
+    f = np.where(valid, field_, 0.0).astype(float)
+    w = valid.astype(float)
+    pad_rz = window[2] // 2
+    if wrap_rz and pad_rz:
+        def wrap(a: np.ndarray) -> np.ndarray:
+            before = a[:, :, -pad_rz:, ::-1]   # rz - 180 deg with rx mirrored
+            after = a[:, :, :pad_rz, ::-1]     # rz + 180 deg with rx mirrored
+            return np.concatenate([before, a, after], axis=2)
+        f, w = wrap(f), wrap(w)
+    size = tuple(int(s) for s in window)
+    num = ndimage.uniform_filter(f, size=size, mode="constant", cval=0.0)
+    den = ndimage.uniform_filter(w, size=size, mode="constant", cval=0.0)
+    if wrap_rz and pad_rz:
+        num, den = num[:, :, pad_rz:-pad_rz], den[:, :, pad_rz:-pad_rz]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = num / den
+    out[~valid] = np.nan
+    return out
+
+
+@dataclass
+class CoarseResult:
+    """What the coarse planner found.
+
+    Attributes:
+        pose: ``X_RefI`` (4, 4) of the best smoothed cell, metres.
+        vector: its pose vector (6,) ``(x, y, z, rx, ry, rz)``, metres and radians.
+        index: its grid index (4,) ``[ix, iy, irz, irx]``.
+        reward: raw reward (model output) of that pose.
+        smoothed_reward: its smoothed reward.
+        grid: the candidate grid.
+        rewards: float (nx, ny, nrz, nrx) raw field, NaN where invalid.
+        smoothed: float (nx, ny, nrz, nrx) smoothed field, NaN where invalid.
+        n_images: number of virtual images sliced and scored.
+        timings_s: wall times: ``grid``, ``slice``, ``score``, ``smooth``, ``total`` (slice/score are 0
+            when the reward function does not report them).
+    """
+
+    pose: np.ndarray
+    vector: np.ndarray
+    index: np.ndarray
+    reward: float
+    smoothed_reward: float
+    grid: PoseGrid
+    rewards: np.ndarray
+    smoothed: np.ndarray
+    n_images: int
+    timings_s: dict[str, float]
+
+    def top_candidates(self, k: int = 200) -> tuple[np.ndarray, np.ndarray]:
+        """The ``k`` valid poses with the best smoothed reward: (k, 4, 4) poses and (k,) smoothed rewards."""
+        idx = np.argwhere(self.grid.valid)
+        values = self.smoothed[tuple(idx.T)]
+        order = np.argsort(-values, kind="stable")[:k]
+        return self.grid.poses(idx[order]), values[order]
+
+
+def check_image_shape(model_shape: tuple[int, int], rows: int, cols: int, source: str = "the live images") -> None:
+    """Raises :class:`DataError` unless a reward model for ``model_shape`` (H, W) can score rows x cols images."""
+    h, w = (int(v) for v in model_shape)
+    if (h, w) != (int(rows), int(cols)):
+        raise DataError(f"the reward model expects {h}x{w} images but {source} are {rows}x{cols}; set the "
+                        f"imaging rows/cols to {h}x{w} or use a model trained for {rows}x{cols} images")
+
+
+def slice_geometry(model_shape: tuple[int, int], depth_m: float, width_m: float = PROBE_WIDTH_M) -> ImageGeometry:
+    """Geometry of virtual slices sized for a reward model's input (H, W): ``width_m`` x ``depth_m``."""
+    h, w = (int(v) for v in model_shape)
+    if h < 1 or w < 1:
+        raise DataError(f"the reward model's image shape {model_shape} is not a valid image size")
+    return ImageGeometry(width_m=width_m, depth_m=depth_m, rows=h, cols=w)
+
+
+class VolumeSliceReward:
+    """Pose reward by slicing a volume and scoring the slices: ``poses (B, 4, 4) -> rewards (B,)``.
+
+    Args:
+        volume: the compounded volume (reference frame Ref).
+        geometry: image geometry of the virtual slices; its rows x cols must be the scorer's image shape.
+        score: function ``uint8 images (B, rows, cols) -> rewards (B,)`` (``RewardScorer.score``).
+        slicer: ``(volume, X_RefI (B, 4, 4), geometry) -> images (B, rows, cols)``; defaults to
+            :func:`sonographer.imaging.slicing.slice_volume`.
+
+    Attributes ``slice_s`` and ``score_s`` accumulate wall time spent in each stage.
+    """
+
+    def __init__(self, volume: Volume, geometry: ImageGeometry, score: Callable[[np.ndarray], np.ndarray],
+                 slicer: Callable[[Volume, np.ndarray, ImageGeometry], np.ndarray] | None = None) -> None:
+        if slicer is None:
+            from sonographer.imaging.slicing import slice_volume as slicer
+        self.volume, self.geometry, self.score, self.slicer = volume, geometry, score, slicer
+        self.slice_s = 0.0
+        self.score_s = 0.0
+
+    def __call__(self, poses: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        images = self.slicer(self.volume, poses, self.geometry)
+        if images.dtype != np.uint8:
+            images = np.clip(np.rint(images), 0, 255).astype(np.uint8)
+        t1 = time.perf_counter()
+        rewards = np.asarray(self.score(images), dtype=float).reshape(-1)
+        t2 = time.perf_counter()
+        self.slice_s += t1 - t0
+        self.score_s += t2 - t1
+        if rewards.shape[0] != poses.shape[0]:
+            raise SonographerError(f"reward model returned {rewards.shape[0]} rewards for {poses.shape[0]} images")
+        return rewards
+
+
+def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerConfig,
+                progress: bool = False) -> CoarseResult:
+    """Scores every valid cell of ``grid`` with ``reward_fn`` in batches, smooths, returns the best pose.
+
+    Args:
+        grid: from :func:`make_pose_grid`.
+        reward_fn: poses ``X_RefI`` (B, 4, 4) -> rewards (B,); a :class:`VolumeSliceReward` for the real
+            planner, any closed form of the pose for tests.
+        config: the planner configuration (batch size, window, wrap).
+        progress: show a tqdm bar on stderr.
+    """
+    t_start = time.perf_counter()
+    idx = np.argwhere(grid.valid)
+    if len(idx) == 0:
+        raise DataError("the coarse planner has no valid virtual probe pose to score")
+    # Every cell of one (x, y, rz) shares its validity across rx; score in grid order.
+    rewards = np.full(grid.shape, np.nan)
+    batches = range(0, len(idx), config.batch_size)
+    if progress:
+        from tqdm import tqdm
+        batches = tqdm(batches, desc="coarse plan", unit="batch", leave=False)
+    t_grid = time.perf_counter() - t_start
+    for start in batches:
+        chunk = idx[start:start + config.batch_size]
+        values = np.asarray(reward_fn(grid.poses(chunk)), dtype=float).reshape(-1)
+        if not np.all(np.isfinite(values)):
+            raise SonographerError("the reward model returned a non-finite reward")
+        rewards[tuple(chunk.T)] = values
+    t_eval = time.perf_counter()
+    smoothed = smooth_reward_field(rewards, grid.valid, tuple(config.window), _rz_wraps(grid, config))
+    best_flat = int(np.nanargmax(smoothed))
+    best = np.array(np.unravel_index(best_flat, grid.shape))
+    t_end = time.perf_counter()
+    timings = {"grid": t_grid, "slice": float(getattr(reward_fn, "slice_s", 0.0)),
+               "score": float(getattr(reward_fn, "score_s", 0.0)), "smooth": t_end - t_eval,
+               "total": t_end - t_start}
+    return CoarseResult(pose=grid.poses(best[None])[0], vector=grid.vectors(best[None])[0], index=best,
+                        reward=float(rewards[tuple(best)]), smoothed_reward=float(smoothed[tuple(best)]),
+                        grid=grid, rewards=rewards, smoothed=smoothed, n_images=int(len(idx)),
+                        timings_s=timings)
+
+
+def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray], geometry: ImageGeometry,
+                       config: CoarsePlannerConfig | None = None, surface_z_m: float | None = None,
+                       progress: bool = False, slicer=None) -> CoarseResult:
+    """The whole coarse planner on a volume: grid over ``M_v``, slice, score, smooth, best pose.
+
+    Args:
+        volume: compounded volume in the reference frame (W in the acquisition diagram).
+        score: ``uint8 (B, rows, cols) -> (B,)`` rewards, e.g. ``RewardScorer.score``.
+        geometry: virtual image geometry (rows x cols = the reward model's input size).
+        config: grid and smoothing; defaults to the paper's values.
+        surface_z_m: height of the virtual probe face in the reference frame; defaults to the top of the
+            volume's covered region (the probe face during the sweep is just above it).
+    """
+    config = config or CoarsePlannerConfig()
+    if surface_z_m is None:
+        zs = np.nonzero(volume.covered.any(axis=(1, 2)))[0]
+        if len(zs) == 0:
+            raise DataError("the volume has no covered voxel; nothing to plan on")
+        surface_z_m = float(volume.origin_m[2] + (zs.max() + 0.5) * volume.spacing_m[2])
+    t0 = time.perf_counter()
+    grid = make_pose_grid(volume.projection_mask(), config, surface_z_m, geometry.width_m)
+    t_grid = time.perf_counter() - t0
+    reward_fn = VolumeSliceReward(volume, geometry, score, slicer)
+    result = plan_coarse(grid, reward_fn, config, progress=progress)
+    result.timings_s["grid"] += t_grid
+    result.timings_s["total"] += t_grid
+    return result

@@ -1,0 +1,256 @@
+"""Fine search with the live probe around the coarse pose: the paper's grid and fewer-moves strategies.
+
+The search space is an offset ``(dx, dy, drz, drx)`` from the coarse pose vector: ``dx, dy`` along the
+reference frame's x and y (metres), ``drz`` about the vertical and ``drx`` about the probe's long axis
+(radians), applied as ``probe_pose_from_vector(x + dx, y + dy, z, rx + drx, ry, rz + drz)``.  Every new
+offset a strategy asks for is one robot move (the probe goes there and one live image is scored);
+offsets already visited are answered from a cache and cost no move.
+
+Strategies (``FineSearchConfig.strategy``):
+
+- ``grid``: the paper's exhaustive grid, +-10 mm in x and y and +-10 degrees in R_z and R_x in steps of
+  5 mm and 5 degrees: 5^4 = 625 moves.
+- ``pattern``: compass (pattern) search: poll the 8 neighbours at +-step along each axis, move to the
+  best one if it improves, otherwise halve the step; stop when the step is below ``min_step``.  Starts at
+  the grid's step and stays inside the grid's box.
+- ``golden``: coordinate-wise golden-section search over each axis's box in turn, ``cycles`` times.
+
+Strategies are ask/tell objects so a Drake supervisor can drive them one image at a time::
+
+    search = make_fine_search(config)
+    while (offset := search.ask()) is not None:
+        search.tell(reward_at(offset))
+    best_offset, best_reward = search.best_offset, search.best_reward
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Callable, Generator
+
+import numpy as np
+
+from sonographer.errors import ConfigError
+from sonographer.geometry import probe_pose_from_vector
+
+STRATEGIES = ("grid", "pattern", "golden")
+
+
+@dataclass
+class FineSearchConfig:
+    """The fine search (YAML section ``fine_search``).
+
+    Attributes:
+        strategy: "grid" (paper), "pattern" or "golden" (fewer moves).
+        range_mm: half-width of the box in x and y, mm (paper: 10).
+        range_deg: half-width of the box in R_z and R_x, degrees (paper: 10).
+        step_mm: grid step and the pattern search's first step in x and y, mm (paper: 5).
+        step_deg: grid step and the pattern search's first step in R_z and R_x, degrees (paper: 5).
+        min_step_mm: pattern search stops below this translational step, mm.
+        min_step_deg: pattern search stops below this rotational step, degrees.
+        cycles: golden-section passes over the four axes.
+        golden_tol_mm: golden-section bracket width at which an axis search stops, mm (and the same
+            number in degrees for the angles).
+        max_moves: hard cap on robot moves (0 = no cap).
+    """
+
+    strategy: str = "pattern"
+    range_mm: float = 10.0
+    range_deg: float = 10.0
+    step_mm: float = 5.0
+    step_deg: float = 5.0
+    min_step_mm: float = 1.0
+    min_step_deg: float = 1.0
+    cycles: int = 2
+    golden_tol_mm: float = 1.0
+    max_moves: int = 0
+
+    def validate(self) -> None:
+        """Raises :class:`ConfigError` for an unknown strategy or non-positive sizes."""
+        if self.strategy not in STRATEGIES:
+            raise ConfigError(f"fine_search.strategy must be one of {', '.join(STRATEGIES)}, got '{self.strategy}'")
+        for name in ("range_mm", "range_deg", "step_mm", "step_deg", "min_step_mm", "min_step_deg",
+                     "golden_tol_mm"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"fine_search.{name} must be positive, got {getattr(self, name)}")
+        if self.cycles < 1:
+            raise ConfigError(f"fine_search.cycles must be at least 1, got {self.cycles}")
+        if self.max_moves < 0:
+            raise ConfigError(f"fine_search.max_moves must be >= 0, got {self.max_moves}")
+
+    def scale(self) -> np.ndarray:
+        """(4,) SI size of one unit of the normalised search space (one grid step): m, m, rad, rad."""
+        return np.array([self.step_mm * 1e-3, self.step_mm * 1e-3,
+                         math.radians(self.step_deg), math.radians(self.step_deg)])
+
+    def half_range_units(self) -> np.ndarray:
+        """(4,) half-width of the box in grid steps."""
+        return np.array([self.range_mm / self.step_mm] * 2 + [self.range_deg / self.step_deg] * 2)
+
+
+def apply_offset(vector: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """Pose vector ``(x, y, z, rx, ry, rz)`` shifted by a search offset ``(dx, dy, drz, drx)`` (SI)."""
+    v = np.asarray(vector, dtype=float).copy()
+    v[0] += offset[0]
+    v[1] += offset[1]
+    v[5] += offset[2]
+    v[3] += offset[3]
+    return v
+
+
+def offset_pose(vector: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """``X_RefI`` (4, 4) of the pose vector shifted by a search offset (see :func:`apply_offset`)."""
+    return probe_pose_from_vector(*apply_offset(vector, offset))
+
+
+# Strategies are generators in normalised units (one unit = one grid step); they yield a point (4,) and
+# receive its reward.
+_Gen = Generator[np.ndarray, float, None]
+
+
+def _grid(config: FineSearchConfig) -> _Gen:
+    half = config.half_range_units()
+    axes = [np.arange(-np.floor(h + 1e-9), np.floor(h + 1e-9) + 1) for h in half]
+    for point in itertools.product(*axes):
+        yield np.array(point, dtype=float)
+
+
+def _pattern(config: FineSearchConfig) -> _Gen:
+    half = config.half_range_units()
+    min_step = np.array([config.min_step_mm / config.step_mm] * 2 + [config.min_step_deg / config.step_deg] * 2)
+    step = np.ones(4)
+    center = np.zeros(4)
+    best = yield center.copy()
+    while np.any(step >= min_step - 1e-9):
+        improved = False
+        best_point, best_value = center, best
+        for axis in range(4):
+            if step[axis] < min_step[axis] - 1e-9:
+                continue
+            for sign in (1.0, -1.0):
+                point = center.copy()
+                point[axis] = np.clip(point[axis] + sign * step[axis], -half[axis], half[axis])
+                if np.allclose(point, center):
+                    continue
+                value = yield point
+                if value > best_value:
+                    best_point, best_value, improved = point, value, True
+        if improved:
+            center, best = best_point, best_value
+        else:
+            step = step / 2
+
+
+def _golden(config: FineSearchConfig) -> _Gen:
+    half = config.half_range_units()
+    tol = np.array([config.golden_tol_mm / config.step_mm] * 2 + [config.golden_tol_mm / config.step_deg] * 2)
+    inv_phi = (math.sqrt(5) - 1) / 2
+    center = np.zeros(4)
+    best = yield center.copy()
+    for _ in range(config.cycles):
+        for axis in range(4):
+            def at(t: float) -> np.ndarray:
+                p = center.copy()
+                p[axis] = t
+                return p
+            a, b = -half[axis], half[axis]
+            c, d = b - inv_phi * (b - a), a + inv_phi * (b - a)
+            fc = yield at(c)
+            fd = yield at(d)
+            while b - a > tol[axis]:
+                if fc >= fd:
+                    b, d, fd = d, c, fc
+                    c = b - inv_phi * (b - a)
+                    fc = yield at(c)
+                else:
+                    a, c, fc = c, d, fd
+                    d = a + inv_phi * (b - a)
+                    fd = yield at(d)
+            t_best, f_best = (c, fc) if fc >= fd else (d, fd)
+            if f_best > best:
+                center, best = at(t_best), f_best
+
+
+_GENERATORS: dict[str, Callable[[FineSearchConfig], _Gen]] = {"grid": _grid, "pattern": _pattern,
+                                                                "golden": _golden}
+
+
+class FineSearch:
+    """Ask/tell driver of one fine-search strategy; counts robot moves and caches visited offsets.
+
+    ``ask()`` returns the next offset (4,) in SI units to visit, or None when the search is over;
+    ``tell(reward)`` gives the reward of the image at the offset last asked for.
+    """
+
+    def __init__(self, config: FineSearchConfig) -> None:
+        config.validate()
+        self.config = config
+        self._scale = config.scale()
+        self._gen = _GENERATORS[config.strategy](config)
+        self._cache: dict[tuple, float] = {}
+        self._pending: np.ndarray | None = None
+        self._next: np.ndarray | None = None
+        self._done = False
+        self.n_moves = 0
+        self.history: list[tuple[np.ndarray, float]] = []
+        self.best_offset = np.zeros(4)
+        self.best_reward = -math.inf
+        self._advance(None)
+
+    @staticmethod
+    def _key(point: np.ndarray) -> tuple:
+        return tuple(np.round(point, 6).tolist())
+
+    def _advance(self, value: float | None) -> None:
+        """Moves the generator to its next point that is not in the cache."""
+        try:
+            point = self._gen.send(value) if value is not None else next(self._gen)
+            while self._key(point) in self._cache:
+                point = self._gen.send(self._cache[self._key(point)])
+        except StopIteration:
+            self._done, self._next = True, None
+            return
+        self._next = point
+
+    def ask(self) -> np.ndarray | None:
+        """The next offset (dx, dy, drz, drx) to visit (m, m, rad, rad), or None when finished."""
+        if self._pending is not None:
+            return self._pending * self._scale
+        if self._done or (self.config.max_moves and self.n_moves >= self.config.max_moves):
+            return None
+        self._pending = self._next
+        return self._pending * self._scale
+
+    def tell(self, reward: float) -> None:
+        """Records the reward of the image at the last asked offset."""
+        if self._pending is None:
+            raise RuntimeError("tell() called without a pending ask()")
+        point, self._pending = self._pending, None
+        reward = float(reward)
+        self._cache[self._key(point)] = reward
+        self.n_moves += 1
+        offset = point * self._scale
+        self.history.append((offset, reward))
+        if reward > self.best_reward:
+            self.best_reward, self.best_offset = reward, offset
+        self._advance(reward)
+
+    @property
+    def done(self) -> bool:
+        """True once the strategy has nothing more to ask."""
+        return self.ask() is None
+
+
+def make_fine_search(config: FineSearchConfig) -> FineSearch:
+    """Returns a fresh :class:`FineSearch` for ``config``."""
+    return FineSearch(config)
+
+
+def run_fine_search(config: FineSearchConfig, reward_at: Callable[[np.ndarray], float]) -> FineSearch:
+    """Runs a strategy to the end with ``reward_at(offset (4,) SI) -> reward``; returns the finished search."""
+    search = make_fine_search(config)
+    while (offset := search.ask()) is not None:
+        search.tell(reward_at(offset))
+    return search

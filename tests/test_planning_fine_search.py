@@ -1,0 +1,85 @@
+"""Fine-search strategies against closed-form rewards with known optima; moves counted."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sonographer.errors import ConfigError
+from sonographer.planning.fine_search import (FineSearchConfig, apply_offset, make_fine_search, offset_pose,
+                                              run_fine_search)
+from sonographer.geometry import probe_vector_from_pose
+
+SCALE = np.array([0.008, 0.008, math.radians(8), math.radians(8)])
+
+
+def _bump(optimum):
+    def reward(offset):
+        return float(np.exp(-np.sum(((np.asarray(offset) - optimum) / SCALE) ** 2)))
+    return reward
+
+
+def _err(search, optimum):
+    e = search.best_offset - optimum
+    return np.hypot(e[0], e[1]) * 1e3, np.degrees(np.abs(e[2:])).max()
+
+
+def test_grid_visits_paper_grid_and_finds_nearest_node():
+    optimum = np.array([0.0052, -0.0049, math.radians(-5.3), math.radians(9.6)])
+    search = run_fine_search(FineSearchConfig(strategy="grid"), _bump(optimum))
+    assert search.n_moves == 625
+    offsets = np.array([o for o, _ in search.history])
+    np.testing.assert_allclose(np.unique(np.round(offsets[:, 0] * 1e3, 6)), [-10, -5, 0, 5, 10])
+    np.testing.assert_allclose(np.unique(np.round(np.degrees(offsets[:, 3]), 6)), [-10, -5, 0, 5, 10])
+    np.testing.assert_allclose(search.best_offset, [0.005, -0.005, math.radians(-5), math.radians(10)])
+
+
+@pytest.mark.parametrize("strategy", ["pattern", "golden"])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_fewer_moves_strategy_matches_grid_accuracy(strategy, seed):
+    rng = np.random.default_rng(seed)
+    optimum = rng.uniform(-1, 1, 4) * np.array([0.009, 0.009, math.radians(9), math.radians(9)])
+    grid = run_fine_search(FineSearchConfig(strategy="grid"), _bump(optimum))
+    fast = run_fine_search(FineSearchConfig(strategy=strategy), _bump(optimum))
+    grid_pos, grid_rot = _err(grid, optimum)
+    pos, rot = _err(fast, optimum)
+    assert fast.n_moves <= 0.25 * grid.n_moves
+    assert pos <= max(grid_pos, 1.0) and rot <= max(grid_rot, 1.0)
+    assert fast.best_reward >= grid.best_reward - 1e-3
+
+
+def test_search_stays_inside_box_and_counts_distinct_moves():
+    optimum = np.array([0.03, -0.03, math.radians(30), math.radians(-30)])  # outside the box
+    search = run_fine_search(FineSearchConfig(strategy="pattern"), _bump(optimum))
+    offsets = np.array([o for o, _ in search.history])
+    assert np.all(np.abs(offsets[:, :2]) <= 0.010 + 1e-12)
+    assert np.all(np.abs(offsets[:, 2:]) <= math.radians(10) + 1e-12)
+    # Best is the box corner nearest the optimum; no offset was visited twice.
+    np.testing.assert_allclose(search.best_offset, [0.01, -0.01, math.radians(10), math.radians(-10)], atol=1e-9)
+    assert len({tuple(np.round(o, 9)) for o in offsets}) == search.n_moves == len(offsets)
+
+
+def test_max_moves_caps_search_and_ask_tell_protocol():
+    search = make_fine_search(FineSearchConfig(strategy="grid", max_moves=7))
+    count = 0
+    while (offset := search.ask()) is not None:
+        assert np.array_equal(search.ask(), offset)  # asking again repeats the pending offset
+        search.tell(-float(np.sum(offset ** 2)))
+        count += 1
+    assert count == search.n_moves == 7
+    with pytest.raises(RuntimeError):
+        search.tell(0.0)
+
+
+def test_apply_offset_moves_the_right_axes():
+    v = np.array([0.5, -0.1, 0.2, 0.05, 0.0, 1.0])
+    moved = apply_offset(v, np.array([0.001, 0.002, 0.1, -0.02]))
+    np.testing.assert_allclose(moved, [0.501, -0.098, 0.2, 0.03, 0.0, 1.1])
+    np.testing.assert_allclose(probe_vector_from_pose(offset_pose(v, np.zeros(4))), v, atol=1e-12)
+
+
+@pytest.mark.parametrize("field, value", [("strategy", "random"), ("step_mm", 0.0), ("cycles", 0)])
+def test_bad_config_raises(field, value):
+    config = FineSearchConfig(**{field: value})
+    with pytest.raises(ConfigError, match=field.split("_")[0]):
+        make_fine_search(config)
