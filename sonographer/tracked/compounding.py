@@ -1,0 +1,402 @@
+"""3-D compounding of a tracked sweep into a regular volume, matching the PLUS toolkit's reconstructor.
+
+:func:`compound` pastes every pixel of every frame of a :class:`~sonographer.tracked.sequence.TrackedSequence`
+into an axis-aligned voxel grid in the sequence's reference frame, then optionally fills holes.  It
+follows PLUS's ``vtkIGSIOPasteSliceIntoVolume`` (FULL optimization) and ``vtkIGSIOFillHolesInVolume``
+rule for rule, but vectorized with numpy (one pass per frame, no per-pixel Python):
+
+- **Grid** (:func:`output_grid`): origin = the minimum over all frames of the clip-rectangle corners
+  in Ref; size = ``round((max - min) / spacing) + 1`` voxels per axis; axes = Ref's axes.
+- **Fixed point**: PLUS maps pixel (col, row) to voxel coordinates with a matrix quantized to
+  1/16384 voxel and integer arithmetic; so do we, so that the same voxels are hit and the same
+  trilinear weights are computed (weights rounded to 1/16384).
+- **Nearest neighbour**: each pixel goes to the voxel nearest its centre (ties round up).
+- **Linear**: each pixel splats into the 8 voxels around it with trilinear weights, skipped where
+  any of the 8 lies outside the grid.
+- **Compounding**: ``maximum`` keeps the largest value and ``latest`` the last one, both only from
+  splats of weight >= 0.125; ``mean`` is PLUS's running weighted mean with its 8.8 fixed-point
+  accumulation buffer and its rounding after every pixel (integer truncation for nearest
+  neighbour), replayed exactly in pixel order by processing each voxel's k-th contribution in
+  round k.
+- **Hole filling** (:mod:`sonographer.tracked.holes`): voxels PLUS's accumulation buffer marks empty
+  are filled by STICK, DISTANCE_WEIGHT_INVERSE, NEAREST_NEIGHBOR or GAUSSIAN elements, tried in order.
+
+Units: the sequence's poses are SI metres; ``spacing_m`` is metres; voxel indices are unit-free.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from sonographer.errors import ConfigError, DataError
+from sonographer.tracked.plus_config import HoleFillingElement, PlusDeviceSet, read_plus_config
+from sonographer.tracked.sequence import TrackedSequence
+from sonographer.tracked.volume import Volume
+
+FIXED_BITS = 14
+FIXED_ONE = 1 << FIXED_BITS
+"""PLUS's fixed-point type keeps 14 fractional bits: 1.0 is 16384."""
+MIN_SPLAT_WEIGHT = FIXED_ONE // 8
+"""``maximum`` and ``latest`` use a splat only where its trilinear weight is >= 0.125."""
+ACC_MULTIPLIER = 256
+ACC_MAXIMUM = 65535
+ACC_THRESHOLD = ACC_MAXIMUM - ACC_MULTIPLIER
+INTERPOLATIONS = ("linear", "nearest")
+COMPOUNDINGS = ("mean", "maximum", "latest")
+
+
+@dataclass(frozen=True)
+class CompoundingConfig:
+    """How to compound a sweep (SI units; PLUS's names in brackets).
+
+    Attributes:
+        spacing_m: (dx, dy, dz) voxel size, metres [OutputSpacing].
+        interpolation: ``"linear"`` (trilinear splat) or ``"nearest"`` [Interpolation].
+        compounding: ``"mean"``, ``"maximum"`` or ``"latest"`` [CompoundingMode].
+        clip_origin_px / clip_size_px: clip rectangle (col, row) origin and size in pixels, or None
+            for the whole image [ClipRectangleOrigin/Size].
+        hole_filling: hole-filling elements tried in order; empty for none [FillHoles, HoleFilling].
+        output_origin_m / output_size: an explicit grid (origin (3,) metres, size (nx, ny, nz)) instead
+            of the automatic one [OutputOrigin, OutputExtent].
+        skip_interval: use every n-th frame [SkipInterval].
+    """
+
+    spacing_m: tuple[float, float, float] = (5e-4, 5e-4, 5e-4)
+    interpolation: str = "linear"
+    compounding: str = "maximum"
+    clip_origin_px: tuple[int, int] | None = None
+    clip_size_px: tuple[int, int] | None = None
+    hole_filling: tuple[HoleFillingElement, ...] = ()
+    output_origin_m: tuple[float, float, float] | None = None
+    output_size: tuple[int, int, int] | None = None
+    skip_interval: int = 1
+
+    def __post_init__(self) -> None:
+        spacing = np.asarray(self.spacing_m, dtype=float)
+        if spacing.shape != (3,) or not np.all(np.isfinite(spacing)) or np.any(spacing <= 0):
+            raise ConfigError(f"compounding spacing must be 3 positive lengths, got {self.spacing_m}")
+        if self.interpolation not in INTERPOLATIONS:
+            raise ConfigError(f"interpolation {self.interpolation!r}; use one of {', '.join(INTERPOLATIONS)}")
+        if self.compounding not in COMPOUNDINGS:
+            raise ConfigError(f"compounding {self.compounding!r}; use one of {', '.join(COMPOUNDINGS)}")
+        if (self.clip_origin_px is None) != (self.clip_size_px is None):
+            raise ConfigError("give both clip_origin_px and clip_size_px, or neither")
+        if (self.output_origin_m is None) != (self.output_size is None):
+            raise ConfigError("give both output_origin_m and output_size, or neither")
+        if self.skip_interval < 1:
+            raise ConfigError(f"skip_interval must be >= 1, got {self.skip_interval}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly description (mm for lengths, as reports use)."""
+        return {
+            "spacing_mm": [1000.0 * s for s in self.spacing_m], "interpolation": self.interpolation,
+            "compounding": self.compounding,
+            "clip_origin_px": None if self.clip_origin_px is None else list(self.clip_origin_px),
+            "clip_size_px": None if self.clip_size_px is None else list(self.clip_size_px),
+            "hole_filling": [e.__dict__ for e in self.hole_filling], "skip_interval": self.skip_interval,
+        }
+
+
+def config_from_plus(device_set: PlusDeviceSet | str, **overrides: Any) -> CompoundingConfig:
+    """A :class:`CompoundingConfig` from a PLUS config's VolumeReconstruction element (mm -> m).
+
+    ``overrides`` replace single fields (e.g. ``interpolation="nearest"``).
+    """
+    if not isinstance(device_set, PlusDeviceSet):
+        device_set = read_plus_config(device_set)
+    settings = device_set.reconstruction
+    if settings is None:
+        raise ConfigError(f"{device_set.path}: no VolumeReconstruction element")
+    origin = settings.clip_rectangle_origin_px
+    size = settings.clip_rectangle_size_px
+    clip = origin is not None and size is not None and np.all(size > 0)
+    grid_origin = settings.output_origin_mm
+    grid_size = None
+    if grid_origin is not None and settings.output_extent is not None:
+        extent = settings.output_extent
+        grid_origin = grid_origin + extent[0::2] * settings.output_spacing_mm
+        grid_size = tuple(int(v) for v in extent[1::2] - extent[0::2] + 1)
+    else:
+        grid_origin = None
+    config = CompoundingConfig(
+        spacing_m=tuple(float(v) / 1000.0 for v in settings.output_spacing_mm),
+        interpolation=settings.interpolation, compounding=settings.compounding,
+        clip_origin_px=tuple(int(v) for v in origin) if clip else None,
+        clip_size_px=tuple(int(v) for v in size) if clip else None,
+        hole_filling=tuple(settings.hole_filling) if settings.fill_holes else (),
+        output_origin_m=None if grid_origin is None else tuple(float(v) / 1000.0 for v in grid_origin),
+        output_size=grid_size, skip_interval=settings.skip_interval)
+    return replace(config, **overrides) if overrides else config
+
+
+def _clip_ranges(config: CompoundingConfig, rows: int, cols: int) -> tuple[range, range, tuple[float, float, float, float]]:
+    """Pixel columns and rows pasted, and the (minX, maxX, minY, maxY) corners used for the grid (PLUS rules)."""
+    if config.clip_origin_px is None:
+        return range(cols), range(rows), (0.0, cols - 1.0, 0.0, rows - 1.0)
+    ox, oy = config.clip_origin_px
+    sx, sy = config.clip_size_px
+    # Pasting (GetClipExtent): columns ceil(ox) .. floor(ox + sx), clamped to the image.
+    x0, x1 = sorted((int(np.ceil(ox)), int(np.floor(ox + sx))))
+    y0, y1 = sorted((int(np.ceil(oy)), int(np.floor(oy + sy))))
+    x0, x1 = max(x0, 0), min(x1, cols - 1)
+    y0, y1 = max(y0, 0), min(y1, rows - 1)
+    # Grid (AddImageToExtent): corners clamp the rectangle to the frame extent [0, cols-1] x [0, rows-1].
+    corners = (max(0.0, ox), min(cols - 1.0, ox + sx), max(0.0, oy), min(rows - 1.0, oy + sy))
+    return range(x0, x1 + 1), range(y0, y1 + 1), corners
+
+
+def output_grid(seq: TrackedSequence, config: CompoundingConfig) -> tuple[np.ndarray, tuple[int, int, int]]:
+    """PLUS's automatic output grid: ``(origin_m (3,), (nx, ny, nz))``.
+
+    Origin = the minimum over all frames of the clip rectangle's four corners in Ref (metres); size
+    = ``round((max - min) / spacing) + 1`` per axis.
+    """
+    if config.output_origin_m is not None:
+        return np.asarray(config.output_origin_m, dtype=float), tuple(int(v) for v in config.output_size)
+    rows, cols = seq.image_shape
+    _, _, (min_x, max_x, min_y, max_y) = _clip_ranges(config, rows, cols)
+    corners = np.array([[min_x, min_y, 0, 1], [min_x, max_y, 0, 1], [max_x, min_y, 0, 1], [max_x, max_y, 0, 1]])
+    p = np.einsum("nij,cj->nci", seq.X_RefImage[:, :3, :], corners).reshape(-1, 3)
+    low, high = p.min(axis=0), p.max(axis=0)
+    spacing = np.asarray(config.spacing_m, dtype=float)
+    size = np.floor((high - low) / spacing + 0.5).astype(int) + 1  # C++ std::round for positive values
+    return low, (int(size[0]), int(size[1]), int(size[2]))
+
+
+def _fixed(x: np.ndarray) -> np.ndarray:
+    """PLUS ``fixed(double)``: round to the nearest 1/16384 (ties to even), as int64."""
+    return np.rint(np.asarray(x, dtype=float) * FIXED_ONE).astype(np.int64)
+
+
+def _fixed_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """PLUS ``fixed * fixed`` (``fast_multiply``): product rounded to 1/16384."""
+    return (a * b + (FIXED_ONE >> 1)) >> FIXED_BITS
+
+
+@dataclass
+class _State:
+    """Running compounding state over the flattened grid (PLUS's volume and accumulation buffer)."""
+
+    out: np.ndarray          # uint8 values (int64 while compounding)
+    acc: np.ndarray          # PLUS accumulation buffer (0..65535)
+    hit: np.ndarray          # bool: any pixel landed here (weight >= 0.125 for maximum/latest)
+    last: np.ndarray         # latest: sequence number of the last contribution per voxel (-1: none)
+    stats: dict[str, int] = field(default_factory=lambda: {"contributions": 0, "pixels_inside": 0,
+                                                            "rounds": 0, "acc_saturated": 0,
+                                                            "contributions_seen": 0})
+
+
+def _rank_rounds(vox: np.ndarray) -> list[np.ndarray]:
+    """Splits contributions into rounds: round r holds each voxel's r-th contribution (in given order).
+
+    Returns a list of index arrays into ``vox``; inside a round every voxel occurs at most once.
+    """
+    if vox.size == 0:
+        return []
+    order = np.argsort(vox, kind="stable")
+    sorted_vox = vox[order]
+    starts = np.flatnonzero(np.r_[True, sorted_vox[1:] != sorted_vox[:-1]])
+    group_start = np.repeat(starts, np.diff(np.r_[starts, sorted_vox.size]))
+    rank_sorted = np.arange(sorted_vox.size) - group_start
+    by_rank = np.argsort(rank_sorted, kind="stable")
+    counts = np.bincount(rank_sorted)
+    bounds = np.r_[0, np.cumsum(counts)]
+    members = order[by_rank]
+    return [members[bounds[r]:bounds[r + 1]] for r in range(counts.size)]
+
+
+def _mean_nearest(state: _State, vox: np.ndarray, values: np.ndarray) -> None:
+    """PLUS nearest-neighbour MEAN: ``out = (256 v + out acc) // (acc + 256)`` per pixel, in order."""
+    for members in _rank_rounds(vox):
+        x = vox[members]
+        v = values[members]
+        a = state.acc[x]
+        o = state.out[x]
+        normal = a <= ACC_THRESHOLD
+        new_acc = a + ACC_MULTIPLIER
+        new_out = np.where(normal, (v * ACC_MULTIPLIER + o * a) // np.maximum(new_acc, 1),
+                           np.trunc(v * (1.0 / 256) + o * (255.0 / 256)).astype(np.int64))
+        state.out[x] = new_out
+        state.acc[x] = np.where(normal, np.minimum(new_acc, ACC_MAXIMUM), a)
+        state.stats["acc_saturated"] += int(np.count_nonzero(~normal))
+        state.stats["rounds"] += 1
+
+
+def _mean_linear(state: _State, vox: np.ndarray, values: np.ndarray, weights: np.ndarray) -> None:
+    """PLUS trilinear MEAN in fixed point: ``out = round((f v + r out) / (f + r))``, ``r = acc / 256``."""
+    for members in _rank_rounds(vox):
+        x = vox[members]
+        v = values[members]
+        f = weights[members]
+        a = state.acc[x]
+        o = state.out[x]
+        r = a * (FIXED_ONE // ACC_MULTIPLIER)                       # fixed(acc / 256.0), exact
+        total = f + r
+        num = f * v + r * o
+        quotient = np.rint(num.astype(float) / total.astype(float) * FIXED_ONE).astype(np.int64)
+        state.out[x] = (quotient + (FIXED_ONE >> 1)) >> FIXED_BITS  # igsioMath::Round
+        new_acc = (total + 32) >> 6                                 # round(total * 256) in acc units
+        state.acc[x] = np.minimum(new_acc, ACC_MAXIMUM)
+        state.stats["acc_saturated"] += int(np.count_nonzero(new_acc >= ACC_MAXIMUM))
+        state.stats["rounds"] += 1
+
+
+def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: range, rows: range,
+                 grid: tuple[int, int, int], config: CompoundingConfig) -> None:
+    """Pastes one frame; ``A_fixed`` (3, 4) int64 maps (col, row, 0, 1) to voxel coordinates in 1/16384."""
+    nx, ny, nz = grid
+    c = np.arange(cols.start, cols.stop, dtype=np.int32)
+    r = np.arange(rows.start, rows.stop, dtype=np.int32)
+    A = A_fixed.astype(np.int32)
+    # P[axis, row, col] = origin + row * yAxis + col * xAxis (exact integer arithmetic, like PLUS).
+    P = (A[:, 3, None, None] + r[None, :, None] * A[:, 1, None, None]) + c[None, None, :] * A[:, 0, None, None]
+    P = P.reshape(3, -1)
+    values = frame[rows.start:rows.stop, cols.start:cols.stop].ravel()
+    upper = np.array([nx - 1, ny - 1, nz - 1], dtype=np.int64)[:, None] * FIXED_ONE
+    nearest = config.interpolation == "nearest"
+    # Which pixels land inside the grid.  Both tests are linear in P, so when the four corner
+    # pixels pass, every pixel does (the common case; no per-pixel test then).
+    corner_index = np.array([0, len(c) - 1, (len(r) - 1) * len(c), len(r) * len(c) - 1])
+    Pc = P[:, corner_index].astype(np.int64)
+    if nearest:
+        # round(p) in [0, n - 1]  <=>  -8192 <= P < (n - 1) * 16384 + 8192
+        all_inside = np.all((Pc >= -(FIXED_ONE >> 1)) & (Pc < upper + (FIXED_ONE >> 1)))
+    else:
+        # floor(p) >= 0 and ceil(p) <= n - 1  <=>  0 <= P <= (n - 1) * 16384
+        all_inside = np.all((Pc >= 0) & (Pc <= upper))
+    if not all_inside:
+        if nearest:
+            ok = np.all((P >= -(FIXED_ONE >> 1)) & (P < upper + (FIXED_ONE >> 1)), axis=0)
+        else:
+            ok = np.all((P >= 0) & (P <= upper), axis=0)
+        keep = np.flatnonzero(ok)
+        P = P[:, keep]
+        values = values[keep]
+    state.stats["pixels_inside"] += int(values.size)
+    if nearest:
+        index = (P + (FIXED_ONE >> 1)) >> FIXED_BITS
+        vox = (index[2].astype(np.int64) * ny + index[1]) * nx + index[0]
+        state.stats["contributions"] += int(vox.size)
+        state.hit[vox] = True
+        if config.compounding == "maximum":
+            np.maximum.at(state.out, vox, values)
+        elif config.compounding == "latest":
+            frame_offset = state.stats["contributions_seen"]
+            state.stats["contributions_seen"] += int(vox.size)
+            np.maximum.at(state.last, vox, frame_offset + np.arange(vox.size))
+            changed = np.flatnonzero(state.last >= frame_offset)
+            state.out[changed] = values[state.last[changed] - frame_offset]
+        else:
+            _mean_nearest(state, vox, values.astype(np.int64))
+        return
+    base = P >> FIXED_BITS
+    fx, fy, fz = P & (FIXED_ONE - 1)
+    base_vox = (base[2].astype(np.int64) * ny + base[1]) * nx + base[0]
+    rx, ry, rz = FIXED_ONE - fx, FIXED_ONE - fy, FIXED_ONE - fz
+    w_yz = {(0, 0): _fixed_mul(ry, rz), (0, 1): _fixed_mul(ry, fz), (1, 0): _fixed_mul(fy, rz),
+            (1, 1): _fixed_mul(fy, fz)}
+    # PLUS visits the corners j = 7 .. 0 with j = 4 dx + 2 dy + dz (0: lower, 1: upper neighbour).
+    # Where a coordinate sits exactly on the grid, PLUS's upper neighbour is the lower one, but its
+    # weight is then 0 and it is skipped, so the upper neighbour can always be base + 1.
+    corners = [((j >> 2) & 1, (j >> 1) & 1, j & 1) for j in range(7, -1, -1)]
+    offsets = [dx + dy * nx + dz * nx * ny for dx, dy, dz in corners]
+    if config.compounding == "mean":
+        weights = np.stack([_fixed_mul(fx if dx else rx, w_yz[(dy, dz)]) for dx, dy, dz in corners], axis=1).ravel()
+        used = np.flatnonzero(weights)                                   # pixel-major, corners 7..0
+        vox = base_vox[used // 8] + np.asarray(offsets, dtype=np.int64)[used % 8]
+        state.stats["contributions"] += int(vox.size)
+        state.hit[vox] = True
+        _mean_linear(state, vox, values[used // 8].astype(np.int64), weights[used].astype(np.int64))
+        return
+    frame_offset = state.stats["contributions_seen"]
+    state.stats["contributions_seen"] += 8 * int(values.size)
+    for order, ((dx, dy, dz), offset) in enumerate(zip(corners, offsets)):
+        w = _fixed_mul(fx if dx else rx, w_yz[(dy, dz)])
+        index = np.flatnonzero(w >= MIN_SPLAT_WEIGHT)
+        vox = base_vox[index] + offset
+        state.stats["contributions"] += int(index.size)
+        state.hit[vox] = True
+        if config.compounding == "maximum":
+            np.maximum.at(state.out, vox, values[index])
+        else:
+            np.maximum.at(state.last, vox, frame_offset + index * 8 + order)
+    if config.compounding == "latest":
+        changed = np.flatnonzero(state.last >= frame_offset)
+        state.out[changed] = values[(state.last[changed] - frame_offset) // 8]
+
+
+def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = False) -> Volume:
+    """Compounds ``seq`` into a :class:`Volume` in the sequence's reference frame (see module docstring).
+
+    Args:
+        seq: the sweep; frames uint8 (N, rows, cols), ``X_RefImage`` in metres.
+        config: interpolation, compounding, spacing, clip rectangle, hole filling.
+        progress: show a tqdm bar over frames on stderr.
+
+    Returns a uint8 volume; ``covered`` marks voxels that received a pixel or were hole-filled.
+    ``metadata`` holds the config, frame count, timings and PLUS-compatibility statistics.
+    Raises :class:`DataError` for an empty sweep or a grid too large to allocate.
+    """
+    from sonographer.tracked.holes import fill_holes  # local import: holes imports nothing from here
+
+    start = time.perf_counter()
+    if len(seq) == 0:
+        raise DataError("empty sweep: the sequence has no frames to compound")
+    used = np.arange(0, len(seq), config.skip_interval)
+    seq_used = seq if used.size == len(seq) else seq.subset(used)
+    origin, grid = output_grid(seq_used, config)
+    nx, ny, nz = grid
+    n_vox = nx * ny * nz
+    if min(grid) < 1 or n_vox > 2_000_000_000 // 8:
+        raise DataError(f"output grid {nx} x {ny} x {nz} voxels is empty or too large; increase the spacing "
+                        f"({1000 * np.asarray(config.spacing_m)} mm) or clip the images")
+    spacing = np.asarray(config.spacing_m, dtype=float)
+    rows, cols = seq.image_shape
+    col_range, row_range, _ = _clip_ranges(config, rows, cols)
+    state = _State(out=np.zeros(n_vox, dtype=np.int64 if config.compounding == "mean" else np.uint8),
+                   acc=np.zeros(n_vox if config.compounding == "mean" else 0, dtype=np.int64),
+                   hit=np.zeros(n_vox, dtype=bool),
+                   last=np.full(n_vox if config.compounding == "latest" else 0, -1, dtype=np.int64))
+    frames = range(len(seq_used))
+    if progress:
+        from tqdm import tqdm
+
+        frames = tqdm(frames, desc="compounding", unit="frame", leave=False)
+    for k in frames:
+        X = seq_used.X_RefImage[k]
+        # Voxel coordinates from pixel coordinates: (X_RefImage - origin) / spacing, rows 0-2.
+        A = np.empty((3, 4))
+        A[:, :3] = X[:3, :3] / spacing[:, None]
+        A[:, 3] = (X[:3, 3] - origin) / spacing
+        _paste_frame(state, seq_used.frames[k], _fixed(A), col_range, row_range, grid, config)
+    paste_s = time.perf_counter() - start
+    data = state.out.astype(np.uint8).reshape(nz, ny, nx)
+    # PLUS's accumulation buffer is non-zero where a pixel was pasted, except that trilinear MAXIMUM
+    # writes it only where the value rose (so where the maximum is > 0).
+    if config.compounding == "mean":
+        known = state.acc != 0
+    elif config.compounding == "maximum" and config.interpolation == "linear":
+        known = state.out > 0
+    else:
+        known = state.hit
+    known = known.reshape(nz, ny, nx)
+    acc = state.acc.reshape(nz, ny, nx) if config.compounding == "mean" else known * ACC_MULTIPLIER
+    covered = state.hit.reshape(nz, ny, nx)
+    filled_count = 0
+    if config.hole_filling:
+        data, filled = fill_holes(data, known, config.hole_filling, acc=acc)
+        filled_count = int(filled.sum())
+        covered = covered | filled
+    elapsed = time.perf_counter() - start
+    metadata = {
+        "config": config.to_dict(), "frames_compounded": int(len(seq_used)), "grid_size": [nx, ny, nz],
+        "origin_mm": (1000.0 * origin).tolist(), "paste_s": paste_s, "compound_s": elapsed,
+        "holes_filled": filled_count,
+        **{k: v for k, v in state.stats.items() if k != "contributions_seen"},
+        "source": seq.metadata.get("source"),
+    }
+    return Volume(data=data, origin_m=origin, spacing_m=spacing, covered=covered, metadata=metadata)

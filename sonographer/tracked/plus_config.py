@@ -1,0 +1,221 @@
+"""PLUS toolkit device-set configuration files (``PlusDeviceSet_*.xml``): calibrations and reconstruction settings.
+
+Reads the two parts sonographer uses:
+
+- ``CoordinateDefinitions/Transform`` elements (``From``, ``To``, ``Matrix`` 4 x 4 row-major): fixed
+  calibrations such as ``ImageToProbe``.  PLUS units: millimetres; an ``Image`` frame is in pixels, so
+  ``ImageToProbe`` carries the pixel spacing in its columns.
+- the ``VolumeReconstruction`` element (output spacing in mm, clip rectangle in pixels,
+  interpolation, compounding mode, hole filling) as :class:`VolumeReconstructionSettings`, which
+  :func:`sonographer.tracked.compounding.config_from_plus` turns into a compounding config in SI units.
+
+Errors name the file and the element or attribute and raise :class:`sonographer.errors.ConfigError`.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sonographer.errors import ConfigError
+
+INTERPOLATIONS = {"LINEAR": "linear", "NEAREST_NEIGHBOR": "nearest"}
+COMPOUNDINGS = {"MEAN": "mean", "MAXIMUM": "maximum", "LATEST": "latest"}
+HOLE_FILLING_TYPES = ("STICK", "DISTANCE_WEIGHT_INVERSE", "NEAREST_NEIGHBOR", "GAUSSIAN", "GAUSSIAN_ACCUMULATION")
+
+
+@dataclass(frozen=True)
+class HoleFillingElement:
+    """One PLUS ``HoleFillingElement``; elements are tried in order until one fills the voxel.
+
+    Attributes:
+        type: one of ``HOLE_FILLING_TYPES``.
+        size: kernel edge length in voxels (odd) for the kernel methods.
+        min_known_ratio: ``MinimumKnownVoxelsRatio``: the kernel fills a hole only where more than this
+            fraction of its voxels are known.
+        stdev: Gaussian standard deviation in voxels (GAUSSIAN*).
+        stick_length_limit: ``StickLengthLimit`` in voxels (STICK).
+        number_of_sticks: ``NumberOfSticksToUse`` (STICK).
+    """
+
+    type: str
+    size: int = 3
+    min_known_ratio: float = 0.0
+    stdev: float = 1.0
+    stick_length_limit: int = 9
+    number_of_sticks: int = 1
+
+
+@dataclass
+class VolumeReconstructionSettings:
+    """The ``VolumeReconstruction`` element, in PLUS units (mm, pixels).
+
+    Attributes:
+        output_spacing_mm: (3,) voxel size.
+        clip_rectangle_origin_px / clip_rectangle_size_px: (2,) clip rectangle (x = column, y = row)
+            in pixels, or None for the whole image.
+        interpolation: ``"linear"`` or ``"nearest"``.
+        compounding: ``"mean"``, ``"maximum"`` or ``"latest"``.
+        fill_holes: whether hole filling runs after compounding.
+        hole_filling: the hole-filling elements (tried in order).
+        output_origin_mm / output_extent: an explicit grid instead of the automatic one, or None.
+        image_frame / reference_frame: coordinate frame names (default ``Image``, ``Reference``).
+        skip_interval: use every n-th frame.
+    """
+
+    output_spacing_mm: np.ndarray
+    clip_rectangle_origin_px: np.ndarray | None = None
+    clip_rectangle_size_px: np.ndarray | None = None
+    interpolation: str = "linear"
+    compounding: str = "mean"
+    fill_holes: bool = False
+    hole_filling: list[HoleFillingElement] = field(default_factory=list)
+    output_origin_mm: np.ndarray | None = None
+    output_extent: np.ndarray | None = None
+    image_frame: str = "Image"
+    reference_frame: str = "Reference"
+    skip_interval: int = 1
+
+
+@dataclass
+class PlusDeviceSet:
+    """The parts of a PLUS device-set config that sonographer uses.
+
+    Attributes:
+        path: the file read.
+        transforms: ``(From, To) -> 4 x 4`` matrices in PLUS units (mm; the Image frame in pixels).
+        reconstruction: the ``VolumeReconstruction`` element, or None where the file has none.
+    """
+
+    path: Path
+    transforms: dict[tuple[str, str], np.ndarray]
+    reconstruction: VolumeReconstructionSettings | None
+
+    def transform(self, from_frame: str, to_frame: str) -> np.ndarray:
+        """``FromToTo`` matrix (PLUS units), inverting a stored ``ToToFrom`` where needed."""
+        if (from_frame, to_frame) in self.transforms:
+            return self.transforms[(from_frame, to_frame)].copy()
+        if (to_frame, from_frame) in self.transforms:
+            return np.linalg.inv(self.transforms[(to_frame, from_frame)])
+        known = ", ".join(f"{a}To{b}" for a, b in self.transforms) or "none"
+        raise ConfigError(f"{self.path}: no {from_frame}To{to_frame} transform in CoordinateDefinitions "
+                          f"(known: {known})")
+
+
+def _numbers(path: Path, element: ET.Element, name: str, count: int, kind=float) -> np.ndarray | None:
+    text = element.get(name)
+    if text is None:
+        return None
+    try:
+        values = [kind(float(v)) if kind is int else kind(v) for v in text.split()]
+    except ValueError:
+        raise ConfigError(f"{path}: {element.tag} attribute {name}={text!r} is not {count} numbers") from None
+    if len(values) != count or not np.all(np.isfinite(values)):
+        raise ConfigError(f"{path}: {element.tag} attribute {name}={text!r} must be {count} finite numbers")
+    return np.asarray(values, dtype=float if kind is float else int)
+
+
+def _choice(path: Path, element: ET.Element, name: str, choices: dict[str, str], default: str) -> str:
+    text = element.get(name)
+    if text is None:
+        return default
+    if text.upper() not in choices:
+        raise ConfigError(f"{path}: {element.tag} attribute {name}={text!r}; use one of {', '.join(choices)}")
+    return choices[text.upper()]
+
+
+def _hole_filling(path: Path, element: ET.Element) -> list[HoleFillingElement]:
+    container = element.find("HoleFilling")
+    if container is None:
+        raise ConfigError(f"{path}: VolumeReconstruction has FillHoles=\"ON\" but no HoleFilling element")
+    elements = []
+    for index, item in enumerate(container.findall("HoleFillingElement")):
+        kind = (item.get("Type") or "").upper()
+        if kind not in HOLE_FILLING_TYPES:
+            raise ConfigError(f"{path}: HoleFillingElement[{index}] Type={item.get('Type')!r}; use one of "
+                              f"{', '.join(HOLE_FILLING_TYPES)}")
+
+        def number(name: str, cast, required: bool, default):
+            text = item.get(name)
+            if text is None:
+                if required:
+                    raise ConfigError(f"{path}: HoleFillingElement[{index}] ({kind}) needs a {name} attribute")
+                return default
+            try:
+                return cast(text)
+            except ValueError:
+                raise ConfigError(f"{path}: HoleFillingElement[{index}] {name}={text!r} is not a number") from None
+
+        if kind == "STICK":
+            elements.append(HoleFillingElement(
+                type=kind, stick_length_limit=number("StickLengthLimit", int, True, 9),
+                number_of_sticks=number("NumberOfSticksToUse", int, True, 1)))
+        else:
+            size = number("Size", int, True, 3)
+            if size < 1 or size % 2 == 0:
+                raise ConfigError(f"{path}: HoleFillingElement[{index}] Size={size} must be a positive odd number")
+            elements.append(HoleFillingElement(
+                type=kind, size=size, min_known_ratio=number("MinimumKnownVoxelsRatio", float, True, 0.0),
+                stdev=number("Stdev", float, kind.startswith("GAUSSIAN"), 1.0)))
+    if not elements:
+        raise ConfigError(f"{path}: HoleFilling element has no HoleFillingElement children")
+    return elements
+
+
+def read_plus_config(path: str | Path) -> PlusDeviceSet:
+    """Reads a PLUS device-set XML file (see the module docstring)."""
+    path = Path(path)
+    try:
+        root = ET.parse(path).getroot()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except ET.ParseError as error:
+        raise ConfigError(f"{path}: not valid XML ({error})") from None
+    except OSError as error:
+        raise ConfigError(f"{path}: cannot read ({error.strerror})") from None
+    transforms: dict[tuple[str, str], np.ndarray] = {}
+    for index, element in enumerate(root.iter("Transform")):
+        source, target = element.get("From"), element.get("To")
+        if not source or not target:
+            raise ConfigError(f"{path}: Transform[{index}] needs From and To attributes")
+        matrix = _numbers(path, element, "Matrix", 16)
+        if matrix is None:
+            raise ConfigError(f"{path}: Transform {source}To{target} has no Matrix attribute")
+        matrix = matrix.reshape(4, 4)
+        if abs(np.linalg.det(matrix[:3, :3])) < 1e-12:
+            raise ConfigError(f"{path}: Transform {source}To{target} is singular")
+        transforms[(source, target)] = matrix
+    recon_element = root.find(".//VolumeReconstruction")
+    reconstruction = None
+    if recon_element is not None:
+        spacing = _numbers(path, recon_element, "OutputSpacing", 3)
+        if spacing is None:
+            raise ConfigError(f"{path}: VolumeReconstruction needs an OutputSpacing attribute (mm)")
+        if np.any(spacing <= 0):
+            raise ConfigError(f"{path}: VolumeReconstruction OutputSpacing {spacing} must be positive")
+        fill = (recon_element.get("FillHoles") or "OFF").upper()
+        if fill not in ("ON", "OFF"):
+            raise ConfigError(f"{path}: VolumeReconstruction FillHoles={fill!r}; use ON or OFF")
+        fan = _numbers(path, recon_element, "FanAnglesDeg", 2)
+        if fan is not None and np.any(fan != 0):
+            raise ConfigError(f"{path}: FanAnglesDeg (curvilinear fan clipping) is not supported; "
+                              "sonographer compounds linear-probe images (use ClipRectangle)")
+        skip = recon_element.get("SkipInterval")
+        reconstruction = VolumeReconstructionSettings(
+            output_spacing_mm=spacing,
+            clip_rectangle_origin_px=_numbers(path, recon_element, "ClipRectangleOrigin", 2, int),
+            clip_rectangle_size_px=_numbers(path, recon_element, "ClipRectangleSize", 2, int),
+            interpolation=_choice(path, recon_element, "Interpolation", INTERPOLATIONS, "linear"),
+            compounding=_choice(path, recon_element, "CompoundingMode", COMPOUNDINGS, "mean"),
+            fill_holes=fill == "ON",
+            hole_filling=_hole_filling(path, recon_element) if fill == "ON" else [],
+            output_origin_mm=_numbers(path, recon_element, "OutputOrigin", 3),
+            output_extent=_numbers(path, recon_element, "OutputExtent", 6, int),
+            image_frame=recon_element.get("ImageCoordinateFrame") or "Image",
+            reference_frame=recon_element.get("ReferenceCoordinateFrame") or "Reference",
+            skip_interval=max(1, int(skip)) if skip and skip.strip().lstrip("-").isdigit() else 1,
+        )
+    return PlusDeviceSet(path=path, transforms=transforms, reconstruction=reconstruction)
