@@ -1,0 +1,83 @@
+"""Training-time augmentation of B-mode images with the paper's settings (section III-C, eq. 10).
+
+Seven transformations are applied in turn, each with its own probability and a magnitude drawn
+uniformly from its range:
+
+| transformation | magnitude | p |
+|---|---|---|
+| Gaussian blur | sigma 0.25 - 1.5 pixels | 0.1 |
+| unsharp masking | amount 10 - 30 (percent of the high-pass added back, radius sigma 2 px) | 0.1 |
+| Gaussian noise | sigma 1 - 10 grey levels | 0.1 |
+| brightness | offset -25 - +25 grey levels | 0.1 |
+| contrast (gamma) | gamma 0.5 - 3 | 0.1 |
+| vertical-only crop | kept height fraction 0.8 - 0.9, resized back | 0.5 |
+| horizontal flip | - | 0.1 |
+
+The crop is vertical only because the lateral position of the target is part of what the reward ranks.
+The paper does not define the unsharp-masking magnitude's unit; here it is the percentage of the
+high-pass image ``image - blur(image, 2 px)`` added back (PIL's ``UnsharpMask(percent=...)`` convention).
+Images are uint8 (rows, cols) at the recorded resolution; the output is uint8 of the same shape.
+Augmentation is for training data only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class AugmentConfig:
+    """Probabilities and magnitude ranges of the seven transformations (defaults: the paper's)."""
+
+    blur_sigma: tuple[float, float] = (0.25, 1.5)
+    blur_p: float = 0.1
+    sharpen_amount: tuple[float, float] = (10.0, 30.0)
+    sharpen_p: float = 0.1
+    noise_sigma: tuple[float, float] = (1.0, 10.0)
+    noise_p: float = 0.1
+    brightness: tuple[float, float] = (-25.0, 25.0)
+    brightness_p: float = 0.1
+    gamma: tuple[float, float] = (0.5, 3.0)
+    gamma_p: float = 0.1
+    crop_scale: tuple[float, float] = (0.8, 0.9)
+    crop_p: float = 0.5
+    flip_p: float = 0.1
+
+
+def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
+    return float(rng.uniform(bounds[0], bounds[1]))
+
+
+def augment_image(image: np.ndarray, rng: np.random.Generator, config: AugmentConfig = AugmentConfig()
+                  ) -> np.ndarray:
+    """One randomly augmented copy of a uint8 image (rows, cols); ``image`` is not modified."""
+    import cv2
+
+    out = image.astype(np.float32)
+    if rng.random() < config.blur_p:
+        out = cv2.GaussianBlur(out, (0, 0), _uniform(rng, config.blur_sigma))
+    if rng.random() < config.sharpen_p:
+        amount = _uniform(rng, config.sharpen_amount) / 100.0
+        out = out + amount * (out - cv2.GaussianBlur(out, (0, 0), 2.0))
+    if rng.random() < config.noise_p:
+        out = out + rng.normal(0.0, _uniform(rng, config.noise_sigma), out.shape).astype(np.float32)
+    if rng.random() < config.brightness_p:
+        out = out + _uniform(rng, config.brightness)
+    if rng.random() < config.gamma_p:
+        out = 255.0 * (np.clip(out, 0.0, 255.0) / 255.0) ** _uniform(rng, config.gamma)
+    if rng.random() < config.crop_p:
+        rows = out.shape[0]
+        kept = max(2, int(round(_uniform(rng, config.crop_scale) * rows)))
+        top = int(rng.integers(0, rows - kept + 1))
+        out = cv2.resize(out[top: top + kept], (out.shape[1], rows), interpolation=cv2.INTER_LINEAR)
+    if rng.random() < config.flip_p:
+        out = out[:, ::-1]
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+def augment_batch(images: np.ndarray, rng: np.random.Generator, config: AugmentConfig = AugmentConfig()
+                  ) -> np.ndarray:
+    """Independently augmented copies of a uint8 stack (N, rows, cols)."""
+    return np.stack([augment_image(image, rng, config) for image in images])

@@ -1,0 +1,108 @@
+"""Evaluating a reward model on demonstrations: reward curves against the reference 1 - D, Spearman, last frame.
+
+For each demonstration the reference is ``1 - D`` with D the generalized global distance of every frame
+to the demonstration's own end pose (eqs. 1-3), using the distance normalization recorded in the
+checkpoint (fitted on the training demonstrations) so that held-out demonstrations are measured on the same
+scale; D is clipped to [0, 1].  The Spearman rank correlation between the predicted rewards and 1 - D and
+the reward of the last frame are reported per demonstration and averaged per phantom.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from sonographer.models.ranking import GlobalDistance, downsample_indices, fit_global_distance, state_differences
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    """Spearman rank correlation of two 1-D arrays (NaN when either is constant)."""
+    from scipy import stats
+
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if len(a) < 2 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return float("nan")
+    return float(stats.spearmanr(a, b).statistic)
+
+
+def evaluate_demonstrations(score: Callable[[np.ndarray], np.ndarray], demos: Sequence,
+                            distance: GlobalDistance | None = None, frames_per_demo: int | None = 100
+                            ) -> dict:
+    """Scores every demonstration and compares with 1 - D.
+
+    Args:
+        score: images uint8 (N, rows, cols) -> rewards (N,) in [0, 1] (e.g. ``RewardScorer.score``).
+        demos: :class:`~sonographer.models.datasets.Demonstration` objects.
+        distance: the normalization of D; fitted on ``demos`` themselves when None.
+        frames_per_demo: evaluate on this many evenly spread frames (None: every frame).
+
+    Returns:
+        ``{"demonstrations": [{name, phantom, frames, spearman, last_frame_reward, reward, reference,
+        frame_index, t_s}], "per_phantom": {phantom: {spearman, last_frame_reward, count}},
+        "spearman": mean, "last_frame_reward": mean}``.
+    """
+    diffs = [state_differences(d.X_RefI) for d in demos]
+    if distance is None:
+        distance = fit_global_distance(diffs)
+    results = []
+    for demo, diff in zip(demos, diffs):
+        keep = downsample_indices(len(demo), frames_per_demo) if frames_per_demo else np.arange(len(demo))
+        reference = 1.0 - np.clip(distance(diff[keep]), 0.0, 1.0)
+        reward = np.asarray(score(demo.frames[keep]), float)
+        results.append({
+            "name": demo.name, "phantom": demo.phantom or "unknown", "frames": int(len(demo)),
+            "spearman": spearman(reward, reference), "last_frame_reward": float(reward[-1]),
+            "reward": reward.tolist(), "reference": reference.tolist(), "frame_index": keep.tolist(),
+            "t_s": np.asarray(demo.timestamps_s)[keep].tolist(),
+        })
+    per_phantom: dict[str, dict] = {}
+    for phantom in sorted({r["phantom"] for r in results}):
+        rows = [r for r in results if r["phantom"] == phantom]
+        per_phantom[phantom] = {
+            "spearman": float(np.nanmean([r["spearman"] for r in rows])),
+            "last_frame_reward": float(np.mean([r["last_frame_reward"] for r in rows])),
+            "min_last_frame_reward": float(np.min([r["last_frame_reward"] for r in rows])),
+            "count": len(rows),
+        }
+    return {
+        "demonstrations": results,
+        "per_phantom": per_phantom,
+        "spearman": float(np.nanmean([r["spearman"] for r in results])) if results else float("nan"),
+        "last_frame_reward": float(np.mean([r["last_frame_reward"] for r in results])) if results else float("nan"),
+    }
+
+
+def plot_reward_curves(evaluation: dict, path, title: str = "") -> None:
+    """A figure like the paper's Fig. 10: per demonstration the reward (blue) and 1 - D (orange) over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sonographer.reporting import atomic_write_bytes
+
+    rows = evaluation["demonstrations"]
+    n = max(1, len(rows))
+    cols = min(3, n)
+    lines = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(lines, cols, figsize=(4.2 * cols, 2.8 * lines), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.axis("off")
+    for ax, r in zip(axes.flat, rows):
+        ax.plot(r["t_s"], r["reference"], color="tab:orange", label="1 - D (reference)")
+        ax.plot(r["t_s"], r["reward"], color="tab:blue", label="reward")
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_title(f"{r['phantom']} / {r['name']}\nSpearman {r['spearman']:.2f}, last {r['last_frame_reward']:.2f}",
+                     fontsize=9)
+        ax.set_xlabel("t (s)")
+    axes.flat[0].legend(fontsize=8, loc="lower right")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=str(path).rsplit(".", 1)[-1] if "." in str(path) else "png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buffer.getvalue())

@@ -1,0 +1,81 @@
+"""Batched reward scoring of B-mode images with a trained checkpoint (for planners and the reward system).
+
+.. code-block:: python
+
+    scorer = RewardScorer.from_checkpoint(default_checkpoint("vessel"))
+    scorer.image_shape        # (rows, cols) the model expects, e.g. (256, 256)
+    rewards = scorer.score(images)   # uint8 (N, rows, cols) -> float64 (N,) in [0, 1]
+
+Scoring runs without gradients in batches of ``batch_size`` on the GPU when one is present.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sonographer.errors import DataError, SonographerError
+from sonographer.models.checkpoint import Checkpoint, load_checkpoint
+from sonographer.models.datasets import check_image_shape
+from sonographer.models.networks import preprocess_images
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
+DEFAULT_CHECKPOINTS = {"vessel": "mi_gpsr_vessel.pt", "heart": "mi_gpsr_heart.pt", "kidney": "mi_gpsr_kidney.pt"}
+
+
+def default_checkpoint(anatomy: str = "vessel") -> Path:
+    """Path of the shipped MI-GPSR checkpoint for ``anatomy`` ("vessel", "heart", "kidney")."""
+    if anatomy not in DEFAULT_CHECKPOINTS:
+        raise SonographerError(f"no default reward checkpoint for {anatomy!r}; shipped: "
+                               f"{', '.join(DEFAULT_CHECKPOINTS)}")
+    path = CHECKPOINT_DIR / DEFAULT_CHECKPOINTS[anatomy]
+    if not path.is_file():
+        raise SonographerError(f"the default {anatomy} checkpoint {path} is missing; make it with "
+                               "scripts/make_default_checkpoint.sh")
+    return path
+
+
+class RewardScorer:
+    """Scores images with a trained reward network (PTR, GPSR or MI-GPSR).
+
+    Attributes:
+        checkpoint: the loaded :class:`~sonographer.models.checkpoint.Checkpoint`.
+        image_shape: (rows, cols) of the images the model was trained on; other sizes are refused.
+        method: "ptr", "gpsr" or "mi-gpsr".
+    """
+
+    def __init__(self, checkpoint: Checkpoint, device: str | torch.device | None = None, batch_size: int = 256):
+        self.checkpoint = checkpoint
+        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        self.model = checkpoint.build_model(self.device)
+        self.batch_size = int(batch_size)
+        self.image_shape: tuple[int, int] = tuple(checkpoint.image_shape)
+        self.method = checkpoint.method
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike, device: str | None = None, batch_size: int = 256
+                        ) -> "RewardScorer":
+        """Loads the checkpoint at ``path`` (DataError when missing, corrupt or mismatched)."""
+        return cls(load_checkpoint(path), device, batch_size)
+
+    def score(self, images: np.ndarray) -> np.ndarray:
+        """Rewards in [0, 1] of uint8 images (N, rows, cols) (or one image (rows, cols)): float64 (N,)."""
+        images = np.asarray(images)
+        if images.ndim == 2:
+            images = images[None]
+        check_image_shape(images, self.image_shape)
+        if images.dtype != np.uint8:
+            raise DataError(f"images must be uint8 B-mode grey levels, got {images.dtype}")
+        out = np.empty(len(images), np.float64)
+        with torch.no_grad():
+            for start in range(0, len(images), self.batch_size):
+                chunk = images[start: start + self.batch_size]
+                x = preprocess_images(chunk, self.checkpoint.network).to(self.device)
+                out[start: start + len(chunk)] = self.model.reward(x).double().cpu().numpy()
+        return out
+
+    def __call__(self, images: np.ndarray) -> np.ndarray:
+        return self.score(images)
