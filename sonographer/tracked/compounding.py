@@ -197,11 +197,14 @@ def _rank_rounds(vox: np.ndarray) -> list[np.ndarray]:
     """
     if vox.size == 0:
         return []
-    order = np.argsort(vox, kind="stable")
-    sorted_vox = vox[order]
+    keys = vox.astype(np.int32) if vox.max() < 2**31 else vox
+    order = np.argsort(keys, kind="stable")
+    sorted_vox = keys[order]
     starts = np.flatnonzero(np.r_[True, sorted_vox[1:] != sorted_vox[:-1]])
     group_start = np.repeat(starts, np.diff(np.r_[starts, sorted_vox.size]))
     rank_sorted = np.arange(sorted_vox.size) - group_start
+    if rank_sorted.max() < 2**16:
+        rank_sorted = rank_sorted.astype(np.uint16)   # radix sort below
     by_rank = np.argsort(rank_sorted, kind="stable")
     counts = np.bincount(rank_sorted)
     bounds = np.r_[0, np.cumsum(counts)]
@@ -210,19 +213,24 @@ def _rank_rounds(vox: np.ndarray) -> list[np.ndarray]:
 
 
 def _mean_nearest(state: _State, vox: np.ndarray, values: np.ndarray) -> None:
-    """PLUS nearest-neighbour MEAN: ``out = (256 v + out acc) // (acc + 256)`` per pixel, in order."""
+    """PLUS nearest-neighbour MEAN: ``out = (256 v + out acc) // (acc + 256)`` per pixel, in order.
+
+    Once a voxel's buffer passes 65279 (255 pixels) PLUS switches to ``out = v / 256 + out 255 / 256``.
+    """
     for members in _rank_rounds(vox):
         x = vox[members]
         v = values[members]
         a = state.acc[x]
         o = state.out[x]
-        normal = a <= ACC_THRESHOLD
         new_acc = a + ACC_MULTIPLIER
-        new_out = np.where(normal, (v * ACC_MULTIPLIER + o * a) // np.maximum(new_acc, 1),
-                           np.trunc(v * (1.0 / 256) + o * (255.0 / 256)).astype(np.int64))
+        new_out = (v * ACC_MULTIPLIER + o * a) // new_acc
+        saturated = a > ACC_THRESHOLD
+        if saturated.any():
+            new_out = np.where(saturated, np.trunc(v * (1.0 / 256) + o * (255.0 / 256)).astype(np.int64), new_out)
+            new_acc = np.where(saturated, a, np.minimum(new_acc, ACC_MAXIMUM))
+            state.stats["acc_saturated"] += int(np.count_nonzero(saturated))
         state.out[x] = new_out
-        state.acc[x] = np.where(normal, np.minimum(new_acc, ACC_MAXIMUM), a)
-        state.stats["acc_saturated"] += int(np.count_nonzero(~normal))
+        state.acc[x] = new_acc
         state.stats["rounds"] += 1
 
 

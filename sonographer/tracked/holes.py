@@ -49,63 +49,75 @@ def _truncate(values: np.ndarray, dtype: np.dtype) -> np.ndarray:
     return values.astype(dtype)
 
 
+def _first_known(known_p: np.ndarray, pad: int, direction: np.ndarray, max_steps: int,
+                 shape: tuple[int, int, int]) -> np.ndarray:
+    """Steps (1 .. max_steps; 0: none) from each voxel to the first known voxel along ``direction``."""
+    steps = np.zeros(shape, dtype=np.int8)
+    for j in range(max_steps, 0, -1):                   # nearer hits overwrite farther ones
+        np.copyto(steps, j, where=_shift(known_p, pad, tuple(j * direction), shape))
+    return steps
+
+
 def _stick(data: np.ndarray, known: np.ndarray, holes: np.ndarray, element: HoleFillingElement):
     limit = int(element.stick_length_limit)
-    if limit < 2:
-        return np.zeros(data.shape, dtype=data.dtype), np.zeros(data.shape, dtype=bool)
+    result = np.zeros(data.shape, dtype=data.dtype)
+    success = np.zeros(data.shape, dtype=bool)
+    if limit < 3 or not known.any():                    # a stick needs >= 1 step each way: 1 + 1 + 1 <= limit
+        return result, success
+    # A good stick has known voxels at both ends, so only holes inside the known voxels' bounding box
+    # can be filled: work on that box.
+    box = tuple(slice(int(i.min()), int(i.max()) + 1) for i in np.nonzero(known))
+    sub_known, sub_data, sub_holes = known[box], data[box], holes[box]
+    shape = sub_known.shape
     pad = limit
-    shape = data.shape
-    known_p = np.pad(known, pad)
-    data_p = np.pad(data.astype(np.float64), pad)
+    known_p = np.pad(sub_known, pad)
+    data_flat = np.pad(sub_data, pad).ravel()
+    strides = np.array([1, known_p.shape[2], known_p.shape[1] * known_p.shape[2]])   # flat step of x, y, z
     n_dir = len(STICK_DIRECTIONS)
-    hole_index = np.nonzero(holes)
-    weights = np.zeros((n_dir, hole_index[0].size))
-    values = np.zeros((n_dir, hole_index[0].size))
-    for i, d in enumerate(STICK_DIRECTIONS):
-        fwd = np.zeros(shape, dtype=np.int16)
-        fwd_val = np.zeros(shape)
-        for j in range(1, limit):                       # j + 1 <= limit
-            view_known = _shift(known_p, pad, tuple(j * d), shape)
-            new = (fwd == 0) & view_known
-            fwd[new] = j
-            fwd_val[new] = _shift(data_p, pad, tuple(j * d), shape)[new]
-        rvs = np.zeros(shape, dtype=np.int16)
-        rvs_val = np.zeros(shape)
-        for j in range(1, limit - 1):                   # j + fwd + 1 <= limit, fwd >= 1
-            view_known = _shift(known_p, pad, tuple(-j * d), shape)
-            new = (rvs == 0) & view_known & (j + fwd + 1 <= limit)
-            rvs[new] = j
-            rvs_val[new] = _shift(data_p, pad, tuple(-j * d), shape)[new]
-        f, r = fwd[hole_index].astype(float), rvs[hole_index].astype(float)
-        fv, rv = fwd_val[hole_index], rvs_val[hole_index]
-        good = (f > 0) & (r > 0)
-        total = f + r + 1
+    steps = []
+    any_good = np.zeros(shape, dtype=bool)
+    for d in STICK_DIRECTIONS:
+        fwd = _first_known(known_p, pad, d, limit - 1, shape)       # j <= L - 1
+        rvs = _first_known(known_p, pad, -d, limit - 2, shape)      # j <= L - 1 - fwd (fwd >= 1)
+        good = sub_holes & (fwd > 0) & (rvs > 0) & (rvs.astype(np.int16) + fwd + 1 <= limit)
+        any_good |= good
+        steps.append((good, fwd, rvs))
+    where = np.nonzero(any_good)
+    flat = ((where[0] + pad) * strides[2] + (where[1] + pad) * strides[1] + (where[2] + pad)).astype(np.int64)
+    weights = np.zeros((n_dir, flat.size))
+    values = np.zeros((n_dir, flat.size))
+    for i, (d, (good, fwd, rvs)) in enumerate(zip(STICK_DIRECTIONS, steps)):
+        g = good[where]
+        f = fwd[where].astype(np.int64)
+        r = rvs[where].astype(np.int64)
+        step = int(np.dot(d, strides))
+        fwd_val = data_flat[flat + f * step].astype(float)
+        rvs_val = data_flat[flat - r * step].astype(float)
+        total = (f + r + 1).astype(float)
         weight_fwd = (r + 1) / total
         weight_rvs = 1.0 - weight_fwd
         real_distance = total * np.sqrt(float(np.dot(d, d)))
-        weights[i] = np.where(good, 1.0 / real_distance, 0.0)
-        values[i] = np.where(good, np.trunc(weight_rvs * rv + weight_fwd * fv), 0.0)  # stored as T
-    used = np.zeros(weights.shape[1], dtype=np.int64)
-    sum_wv = np.zeros(weights.shape[1])
-    sum_w = np.zeros(weights.shape[1])
-    remaining = weights.copy()
+        weights[i] = np.where(g, 1.0 / real_distance, 0.0)
+        # PLUS stores each stick's value in the volume's type (truncation).
+        values[i] = np.where(g, np.trunc(weight_rvs * rvs_val + weight_fwd * fwd_val), 0.0)
+    used = np.zeros(flat.size, dtype=np.int64)
+    sum_wv = np.zeros(flat.size)
+    sum_w = np.zeros(flat.size)
     for _ in range(max(1, int(element.number_of_sticks))):
-        best = remaining.max(axis=0)
+        best = weights.max(axis=0)
         active = (best > 0) & (used < element.number_of_sticks)
         if not active.any():
             break
-        for i in range(n_dir):                          # PLUS sums the tied sticks in list order
-            take = active & (remaining[i] == best)
+        for i in range(n_dir):                          # PLUS sums all tied best sticks in list order
+            take = active & (weights[i] == best)
             sum_wv = np.where(take, sum_wv + values[i] * weights[i], sum_wv)
             sum_w = np.where(take, sum_w + weights[i], sum_w)
             used += take
-            remaining[i] = np.where(take, 0.0, remaining[i])
-    ok = sum_w != 0
-    result = np.zeros(shape, dtype=data.dtype)
-    success = np.zeros(shape, dtype=bool)
-    flat_ok = np.flatnonzero(ok)
-    coords = tuple(c[flat_ok] for c in hole_index)
-    result[coords] = _truncate(sum_wv[flat_ok] / sum_w[flat_ok], data.dtype)
+            weights[i] = np.where(take, 0.0, weights[i])
+    ok = np.flatnonzero(sum_w != 0)
+    offset = [b.start for b in box]
+    coords = tuple(c[ok] + o for c, o in zip(where, offset))
+    result[coords] = _truncate(sum_wv[ok] / sum_w[ok], data.dtype)
     success[coords] = True
     return result, success
 

@@ -276,6 +276,8 @@ def read_sequence(path: str | os.PathLike, config: str | os.PathLike | PlusDevic
         extra = key_values
     if array.ndim == 2:
         array = array[None]
+    if array.ndim == 4 and array.shape[1] == 1:
+        array = array[:, 0]                             # Slicer .seq.nrrd: frames of 1-slice volumes
     if array.ndim != 3:
         raise DataError(f"{path}: expected a 2-D image sequence (cols x rows x frames), got {array.ndim}-D pixel data")
     n_frames = array.shape[0]
@@ -468,8 +470,17 @@ def write_sequence(seq: TrackedSequence, path: str | os.PathLike, compress: bool
         return fileio.write_metaimage(path, seq.frames, spacing=(1, 1, 1), offset=(0, 0, 0),
                                       fields={**common, **frame_fields}, compress=compress,
                                       kinds="domain domain list")
-    fields = {"space dimension": "3", "space directions": "(1,0,0) (0,1,0) none",
-              "kinds": "domain domain list", "space origin": "(0,0,0)"}
+    if path.name.lower().endswith(".seq.nrrd"):
+        # 3D Slicer's volume-sequence layout: 3-D frames (cols x rows x 1) along a list axis of time.
+        fields = {"space": "left-posterior-superior", "space directions": "(1,0,0) (0,1,0) (0,0,1) none",
+                  "kinds": "domain domain domain list", "space origin": "(0,0,0)"}
+        slicer = {"axis 3 index type": "numeric", "axis 3 quantity": "time", "axis 3 unit": "s",
+                  "axis 3 index values": " ".join(fileio.format_number(t) for t in seq.timestamps_s)}
+        return fileio.write_nrrd(path, seq.frames[:, None], fields=fields,
+                                 key_values={**slicer, **common, **frame_fields}, compress=compress)
+    # PLUS's own NRRD sequence layout (vtkIGSIONrrdSequenceIO): 2-D space, frames along a list axis.
+    fields = {"space dimension": "2", "space directions": "(1,0) (0,1) none",
+              "kinds": "domain domain list", "space origin": "(0,0)"}
     return fileio.write_nrrd(path, seq.frames, fields=fields, key_values={**common, **frame_fields},
                              compress=compress)
 

@@ -15,7 +15,9 @@ The paper's 2-D projection mask ``M_v`` is the x-y footprint of the covered regi
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -117,3 +119,107 @@ class Volume:
     def covered_fraction(self) -> float:
         """Fraction of voxels that received data."""
         return float(self.covered.mean()) if self.covered.size else 0.0
+
+
+# ----------------------------------------------------------------------------------------------- files
+def write_volume(volume: Volume, path: str | os.PathLike, compress: bool = True,
+                 inputs: tuple[str | os.PathLike, ...] = ()) -> Path:
+    """Writes ``volume`` as ``.mha`` (MetaImage) or ``.nrrd``, origin and spacing in mm, atomically.
+
+    Both open in 3D Slicer and SimpleITK at the right place: the grid axes are the reference frame's
+    axes (identity direction; MetaImage ``AnatomicalOrientation = RAI``, NRRD
+    ``space: left-posterior-superior``, the LPS convention both use).  ``inputs`` are paths the output
+    must not overwrite.  The ``covered`` mask is not stored; :func:`read_volume` rebuilds it as
+    ``data > 0``.
+    """
+    from sonographer.reporting import check_output_path
+    from sonographer.tracked import fileio
+
+    path = check_output_path(path, inputs)
+    kind = fileio.file_kind(path)
+    origin_mm = volume.origin_m * 1000.0
+    spacing_mm = volume.spacing_m * 1000.0
+    if kind == "mha":
+        return fileio.write_metaimage(path, volume.data, spacing=tuple(spacing_mm), offset=tuple(origin_mm),
+                                      fields={"ElementNumberOfChannels": "1"}, compress=compress,
+                                      kinds="domain domain domain")
+    directions = " ".join("(" + ",".join(fileio.format_number(spacing_mm[i] if i == j else 0.0) for j in range(3)) + ")"
+                          for i in range(3))
+    fields = {"space": "left-posterior-superior", "space directions": directions,
+              "kinds": "domain domain domain",
+              "space origin": "(" + ",".join(fileio.format_number(v) for v in origin_mm) + ")"}
+    return fileio.write_nrrd(path, volume.data, fields=fields, compress=compress)
+
+
+def _parse_vector(path: Path, text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.replace("(", " ").replace(")", " ").replace(",", " ").split()]
+    except ValueError:
+        raise DataError(f"{path}: cannot parse numbers from {text!r}") from None
+
+
+def read_volume(path: str | os.PathLike) -> Volume:
+    """Reads an axis-aligned 3-D ``.mha``/``.mhd``/``.nrrd`` volume (mm in the file, metres in the result).
+
+    ``covered`` is ``data > 0``.  Raises :class:`DataError` for a file that is not 3-D or not axis-aligned.
+    """
+    from sonographer.tracked import fileio
+
+    path = Path(path)
+    if fileio.file_kind(path) == "mha":
+        header, data = fileio.read_metaimage(path)
+        if data.ndim != 3:
+            raise DataError(f"{path}: expected a 3-D volume, got {data.ndim}-D data")
+        spacing = _parse_vector(path, header.get("ElementSpacing", "1 1 1"))
+        origin = _parse_vector(path, header.get("Offset", header.get("Origin", header.get("Position", "0 0 0"))))
+        direction = _parse_vector(path, header.get("TransformMatrix", "1 0 0 0 1 0 0 0 1"))
+        if len(direction) != 9 or not np.allclose(np.reshape(direction, (3, 3)), np.eye(3), atol=1e-9):
+            raise DataError(f"{path}: volume axes are rotated (TransformMatrix {direction}); only "
+                            "axis-aligned volumes are supported")
+    else:
+        fields, _, data = fileio.read_nrrd(path)
+        if data.ndim != 3:
+            raise DataError(f"{path}: expected a 3-D volume, got {data.ndim}-D data")
+        directions = np.reshape(_parse_vector(path, fields.get("space directions", "(1,0,0) (0,1,0) (0,0,1)")), (-1, 3))
+        if directions.shape != (3, 3) or not np.allclose(directions, np.diag(np.diag(directions)), atol=1e-12) \
+                or np.any(np.diag(directions) <= 0):
+            raise DataError(f"{path}: volume axes are not axis-aligned with positive spacing "
+                            f"(space directions {fields.get('space directions')!r})")
+        spacing = list(np.diag(directions))
+        origin = _parse_vector(path, fields.get("space origin", "(0,0,0)"))
+    if len(spacing) != 3 or len(origin) != 3:
+        raise DataError(f"{path}: spacing {spacing} / origin {origin} must have 3 values")
+    return Volume(data=data, origin_m=np.asarray(origin) / 1000.0, spacing_m=np.asarray(spacing) / 1000.0,
+                  metadata={"source": str(path)})
+
+
+def compare_volumes(a: Volume, b: Volume, tolerance: int = 2) -> dict[str, Any]:
+    """Voxel-by-voxel agreement of two volumes on the same grid (the PLUS/IGSIO test measures).
+
+    Returns a dict with ``same_grid`` and, where the sizes match, ``identical_fraction``,
+    ``within_tolerance_fraction`` (|a - b| <= ``tolerance`` grey levels), the same two over the voxels
+    non-zero in either volume (``nonempty_*``), ``max_abs_difference``, ``mean_abs_difference``,
+    and the grid offsets ``origin_difference_mm`` / ``spacing_difference_mm``.
+    """
+    report: dict[str, Any] = {
+        "size_a": list(a.shape_xyz), "size_b": list(b.shape_xyz),
+        "origin_difference_mm": ((b.origin_m - a.origin_m) * 1000.0).tolist(),
+        "spacing_difference_mm": ((b.spacing_m - a.spacing_m) * 1000.0).tolist(),
+        "tolerance_grey_levels": int(tolerance),
+    }
+    report["same_grid"] = bool(a.data.shape == b.data.shape)
+    if not report["same_grid"]:
+        return report
+    diff = np.abs(a.data.astype(np.int64) - b.data.astype(np.int64))
+    nonempty = (a.data != 0) | (b.data != 0)
+    report.update({
+        "voxels": int(diff.size),
+        "identical_fraction": float(np.mean(diff == 0)),
+        "within_tolerance_fraction": float(np.mean(diff <= tolerance)),
+        "nonempty_voxels": int(nonempty.sum()),
+        "nonempty_identical_fraction": float(np.mean(diff[nonempty] == 0)) if nonempty.any() else 1.0,
+        "nonempty_within_tolerance_fraction": float(np.mean(diff[nonempty] <= tolerance)) if nonempty.any() else 1.0,
+        "max_abs_difference": int(diff.max()) if diff.size else 0,
+        "mean_abs_difference": float(diff.mean()) if diff.size else 0.0,
+    })
+    return report
