@@ -117,8 +117,14 @@ def probe_poses_from_states(control_plant, q: np.ndarray) -> tuple[np.ndarray, n
 
 
 def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progress: bool = False,
-             log_period_s: float | None = None) -> PressResult:
+             log_period_s: float | None = None, stop_after_trip_s: float = 1.0,
+             realtime: bool = False) -> PressResult:
     """Builds and runs the press scenario; returns logs and the report.
+
+    The run ends ``stop_after_trip_s`` after a safety stop latches (the arm holds still from then on).
+    ``realtime`` paces the simulation at real-time speed (for a live Meshcat view); ``meshcat``
+    recording (for an HTML replay) is the caller's: ``meshcat.StartRecording()`` before, then
+    ``StopRecording``/``PublishRecording``/``StaticHtml`` after.
 
     Raises:
         SonographerError: bad options or an unreachable start / press / slide pose.
@@ -136,7 +142,8 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
     X_WI_surface = X_WPh @ X_PhI
     plan = make_press_plan(X_WI_surface, options.force_N, options.duration_s, hover_m=options.hover_mm * 1e-3,
                            slide_m=options.slide_mm * 1e-3, slide_speed_m_s=options.slide_speed_mm_s * 1e-3,
-                           slide_direction_W=X_WPh[:3, 0], depth_m=options.depth_mm * 1e-3)
+                           slide_direction_W=X_WPh[:3, 0], depth_m=options.depth_mm * 1e-3,
+                           contact_speed_m_s=scenario.controller.approach_speed_mm_s * 1e-3)
     # reachability of the start, the press point and the slide end
     q0 = SolveProbeIK(handles.control_plant, plan.X_WI[0], what="start (hover) pose")
     q_prev = q0
@@ -160,28 +167,35 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
     context = simulator.get_mutable_context()
     SetStationInitialConfiguration(station, station.GetMyMutableContextFromRoot(context), q0)
     end = plan.end_time_s + 0.3
+    station_context = station.GetMyContextFromRoot(context)
+    stop_port = station.GetOutputPort("safety_stopped")
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=round(end, 2), unit="sim s", desc="press", leave=False)
-        last = [0.0]
+        bar = tqdm(total=round(end, 1), desc="press", leave=False,
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+    state = {"last": 0.0, "trip": None}
 
-        def monitor(root_context):
-            t = root_context.get_time()
-            if t - last[0] >= 0.1:
-                bar.update(round(t - last[0], 3))
-                last[0] = t
-            return EventStatus.Succeeded()
+    def monitor(root_context):
+        t = root_context.get_time()
+        if bar is not None and t - state["last"] >= 0.1:
+            bar.update(t - state["last"])
+            state["last"] = t
+        if state["trip"] is None:
+            if stop_port.Eval(station_context)[0] > 0.5:
+                state["trip"] = t
+        elif t >= state["trip"] + stop_after_trip_s:
+            return EventStatus.ReachedTermination(None, "safety stop latched")
+        return EventStatus.Succeeded()
 
-        simulator.set_monitor(monitor)
-    if meshcat is not None:
-        visualizer = _find_meshcat_visualizer(station)
-        if visualizer is not None:
-            visualizer.StartRecording()
+    simulator.set_monitor(monitor)
+    if realtime:
+        simulator.set_target_realtime_rate(1.0)
     wall0 = time.perf_counter()
     simulator.Initialize()
     simulator.AdvanceTo(end)
     wall = time.perf_counter() - wall0
+    end = context.get_time()
     if bar is not None:
         bar.close()
 
@@ -202,15 +216,6 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
     result.extra["simulator"] = simulator
     result.extra["station"] = station
     return result
-
-
-def _find_meshcat_visualizer(station):
-    from pydrake.geometry import MeshcatVisualizer
-
-    for system in station.GetSystems():
-        if isinstance(system, MeshcatVisualizer):
-            return system
-    return None
 
 
 def _angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -274,8 +279,8 @@ def press_metrics(r: PressResult, o: PressOptions, scenario: Scenario, sim_time_
         "lateral_error_mm": float(np.max(np.linalg.norm(lateral[mask], axis=1)) * 1e3) if mask.any() else None,
         "tracking_error_mm": float(np.max(np.linalg.norm(err_plane[mask], axis=1)) * 1e3) if mask.any() else None,
         "tilt_error_deg": float(np.max(tilt[mask])) if mask.any() else None,
-        "max_force_during_approach_N": float(np.max(r.force_norm[t < (first_contact or 0) + 0.5])) if first_contact
-        else 0.0,
+        "max_force_during_approach_N": float(np.max(r.force_norm[t < first_contact + 0.2]))
+        if first_contact is not None else 0.0,
     })
     if slide:
         settled_slide = (t >= slide[0]) & (t < slide[1])

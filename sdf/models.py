@@ -38,9 +38,9 @@ class ContactMaterial:
 
 
 MATERIALS: dict[str, ContactMaterial] = {
-    "gel": ContactMaterial(hydroelastic_modulus_pa=6.0e5, relaxation_time_s=0.01, friction=0.1,
+    "gel": ContactMaterial(hydroelastic_modulus_pa=8.0e5, relaxation_time_s=0.01, friction=0.1,
                            rgba=(0.85, 0.75, 0.6, 0.55)),
-    "wax": ContactMaterial(hydroelastic_modulus_pa=2.0e6, relaxation_time_s=0.01, friction=0.1,
+    "wax": ContactMaterial(hydroelastic_modulus_pa=2.5e6, relaxation_time_s=0.01, friction=0.1,
                            rgba=(0.95, 0.92, 0.8, 0.7)),
 }
 

@@ -65,12 +65,12 @@ class ProbeMount:
 
     Attributes:
         yaw_deg: rotation of the holder (and of the probe's long axis x_I) about the flange axis z_F.
-            The default -45 deg puts joint 7 near the middle of its range when the probe points down
+            The default 135 deg puts joint 7 near the middle of its range when the probe points down
             with its long axis anywhere between world +x and +y in front of the robot (see
             docs/station.md).
     """
 
-    yaw_deg: float = -45.0
+    yaw_deg: float = 135.0
 
 
 @dataclass
@@ -98,7 +98,7 @@ class ControllerConfig:
     damping_ratio: float = 1.0
     force_integral_gain: float = 4.0
     force_rate_limit_n_per_s: float = 15.0
-    approach_speed_mm_s: float = 10.0
+    approach_speed_mm_s: float = 6.0
     contact_threshold_n: float = 0.3
     safety_force_limit_n: float = 25.0
     hold_damping_per_s: float = 20.0

@@ -99,7 +99,7 @@ def hybrid_wrench(e: np.ndarray, V: np.ndarray, D: np.ndarray, K_diag: np.ndarra
 
     Args:
         e: (6,) pose error [rotation vector, rad; p_des - p, m] in W.
-        V: (6,) spatial velocity of I in W [w; v].
+        V: (6,) spatial velocity error of I in W [w; v], measured minus desired.
         D: (6, 6) damping; K_diag: (6,) stiffness diagonal [K_r x3; K_t x3].
         n: (3,) unit probe axis z_I (desired) in W: the force-controlled direction.
         force_mode: regulate the force along ``n`` (True) or hold the full pose (False).
@@ -200,6 +200,8 @@ class HybridForceImpedanceController(LeafSystem):
         status0[STATUS_TRIP_TIME] = -1.0
         self._status_index = self.DeclareDiscreteState(BasicVector(status0))
         self._qnom_index = self.DeclareDiscreteState(n)
+        # previous desired pose [p (3); R column-major (9)], to feed forward the desired velocity
+        self._prev_index = self.DeclareDiscreteState(12)
         self.DeclareStateOutputPort("iiwa_torque", self._tau_index)
         self.DeclareStateOutputPort("safety_stopped", self._stop_index)
         self.DeclareStateOutputPort("controller_status", self._status_index)
@@ -223,6 +225,9 @@ class HybridForceImpedanceController(LeafSystem):
         x = self.get_input_port(0).Eval(context)
         q0 = x[:self._nq] if self._q_nominal is None else self._q_nominal
         discrete_state.get_mutable_vector(self._qnom_index).SetFromVector(q0)
+        X_des = self.get_input_port(1).Eval(context)
+        discrete_state.get_mutable_vector(self._prev_index).SetFromVector(
+            np.concatenate([X_des.translation(), X_des.rotation().matrix().reshape(-1, order="F")]))
         self._compute(context, discrete_state, q0)
 
     def _update(self, context, discrete_state) -> None:
@@ -268,7 +273,11 @@ class HybridForceImpedanceController(LeafSystem):
             e = np.empty(6)
             e[:3] = rotation_error(R_des, R)
             e[3:] = X_des.translation() - X_WI.translation()
-            V = J @ v
+            prev = context.get_discrete_state(self._prev_index).value()
+            V_des = np.empty(6)
+            V_des[:3] = rotation_error(R_des, prev[3:].reshape(3, 3, order="F")) / self._period
+            V_des[3:] = (X_des.translation() - prev[:3]) / self._period
+            V = J @ v - V_des
             Minv_JT = np.linalg.solve(M, J.T)
             Lambda = np.linalg.inv(J @ Minv_JT + self._eye6_eps)
             D = damping_from_inertia(Lambda, self._K_diag, c.damping_ratio)
@@ -282,6 +291,9 @@ class HybridForceImpedanceController(LeafSystem):
             tau = J.T @ F + tau_null + Cv - tau_g + self._limit_torque(q, v)
         tau = np.minimum(np.maximum(tau, -self._tau_max), self._tau_max)
 
+        if not mem.stopped:
+            prev_out = discrete_state.get_mutable_vector(self._prev_index)
+            prev_out.SetFromVector(np.concatenate([X_des.translation(), R_des.reshape(-1, order="F")]))
         discrete_state.get_mutable_vector(self._tau_index).SetFromVector(tau)
         discrete_state.get_mutable_vector(self._stop_index).SetAtIndex(0, 1.0 if mem.stopped else 0.0)
         discrete_state.get_mutable_vector(self._status_index).SetFromVector(

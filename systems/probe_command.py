@@ -114,9 +114,10 @@ class ProbeCommandPlan:
 
 
 def make_press_plan(X_WI_surface: np.ndarray, force_N: float, press_s: float, *, hover_m: float = 0.03,
-                    standoff_m: float = 0.003, approach_speed_m_s: float = 0.02, slide_m: float = 0.0,
+                    standoff_m: float = 0.002, approach_speed_m_s: float = 0.02, slide_m: float = 0.0,
                     slide_speed_m_s: float = 0.01, slide_direction_W: np.ndarray | None = None,
-                    hold_s: float = 0.5, depth_m: float = 0.0) -> ProbeCommandPlan:
+                    hold_s: float = 0.5, depth_m: float = 0.0, slow_zone_m: float = 0.010,
+                    contact_speed_m_s: float = 0.01) -> ProbeCommandPlan:
     """The press scenario: hover above the surface point, approach, press, optionally slide, retract.
 
     Args:
@@ -132,6 +133,9 @@ def make_press_plan(X_WI_surface: np.ndarray, force_N: float, press_s: float, *,
             (default: x_I, the probe's long axis), while keeping the force.
         hold_s: time spent pressing after the slide, s.
         depth_m: see ``force_N``.
+        slow_zone_m, contact_speed_m_s: the last ``slow_zone_m`` before the standoff point (and the
+            whole pose-mode descent below it) are covered at ``contact_speed_m_s``, so that the probe
+            meets the surface no faster than the controller's guarded approach.
     """
     X_s = np.asarray(X_WI_surface, float)
     n = X_s[:3, 2]  # z_I, into the tissue
@@ -143,8 +147,12 @@ def make_press_plan(X_WI_surface: np.ndarray, force_N: float, press_s: float, *,
 
     t = 0.0
     times, poses, forces, phases = [t], [at(-hover_m)], [0.0], ["approach"]
+    slow_start = min(hover_m, standoff_m + slow_zone_m)
+    t += (hover_m - slow_start) / approach_speed_m_s
+    if hover_m > slow_start:
+        times.append(t), poses.append(at(-slow_start)), forces.append(0.0), phases.append("approach")
     if force_N > 0:
-        t += (hover_m - standoff_m) / approach_speed_m_s
+        t += (slow_start - standoff_m) / contact_speed_m_s
         times.append(t), poses.append(at(-standoff_m)), forces.append(force_N), phases.append("press")
         t += press_s
         shift = np.zeros(3)
@@ -161,7 +169,9 @@ def make_press_plan(X_WI_surface: np.ndarray, force_N: float, press_s: float, *,
         t += (hover_m - standoff_m) / approach_speed_m_s
         times.append(t), poses.append(at(-hover_m, shift)), forces.append(0.0), phases.append("done")
     else:
-        t += (hover_m + depth_m) / approach_speed_m_s
+        t += slow_start / contact_speed_m_s
+        times.append(t), poses.append(at(0.0)), forces.append(0.0), phases.append("press")
+        t += depth_m / approach_speed_m_s
         times.append(t), poses.append(at(depth_m)), forces.append(0.0), phases.append("press")
         t += press_s
         times.append(t), poses.append(at(depth_m)), forces.append(0.0), phases.append("retract")

@@ -11,7 +11,7 @@ phantom:
   y_mm: 0
   yaw_deg: 0
 probe_mount:
-  yaw_deg: -45
+  yaw_deg: 135
 controller:
   translational_stiffness: 1000
   rotational_stiffness: 20
