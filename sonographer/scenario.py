@@ -23,6 +23,7 @@ from typing import Any
 import yaml
 
 from sonographer.errors import ConfigError
+from sonographer.planning.config import CoarsePlannerConfig, FineSearchConfig, ScanConfig
 
 
 @dataclass
@@ -157,6 +158,9 @@ class Scenario:
         controller: :class:`ControllerConfig`.
         imaging: :class:`ImagingConfig`.
         visualization: :class:`VisualizationConfig`.
+        scan: :class:`~sonographer.planning.config.ScanConfig` (the acquisition sweep).
+        planner: :class:`~sonographer.planning.config.CoarsePlannerConfig` (coarse planner grid).
+        fine_search: :class:`~sonographer.planning.config.FineSearchConfig` (live fine search).
     """
 
     random_seed: int = 0
@@ -166,6 +170,9 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     imaging: ImagingConfig = field(default_factory=ImagingConfig)
     visualization: VisualizationConfig = field(default_factory=VisualizationConfig)
+    scan: ScanConfig = field(default_factory=ScanConfig)
+    planner: CoarsePlannerConfig = field(default_factory=CoarsePlannerConfig)
+    fine_search: FineSearchConfig = field(default_factory=FineSearchConfig)
 
 
 _SOLVERS = ("sap", "lagged", "similar", "tamsi")
@@ -210,7 +217,8 @@ def _check_keys(data: Any, schema: type, where: str, path: Path) -> None:
 
 _SECTION_TYPES = {"plant": PlantConfig, "phantom": PhantomPlacement, "probe_mount": ProbeMount,
                   "controller": ControllerConfig, "imaging": ImagingConfig,
-                  "visualization": VisualizationConfig}
+                  "visualization": VisualizationConfig, "scan": ScanConfig, "planner": CoarsePlannerConfig,
+                  "fine_search": FineSearchConfig}
 
 
 def validate_scenario(scenario: Scenario, source: str = "scenario") -> Scenario:
@@ -247,6 +255,11 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> Scenario:
         raise bad("imaging.period_s", "must be positive")
     if v.publish_period_s <= 0:
         raise bad("visualization.publish_period_s", "must be positive")
+    for section in (scenario.scan, scenario.planner, scenario.fine_search):
+        try:
+            section.validate()
+        except ConfigError as error:
+            raise ConfigError(f"{source}: {error}") from None
     return scenario
 
 

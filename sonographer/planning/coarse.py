@@ -22,7 +22,7 @@ here: a longitudinal vessel, a centred organ); set ``wrap_rz: false`` to turn it
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -30,49 +30,11 @@ from scipy import ndimage
 
 from sonographer.errors import DataError, SonographerError
 from sonographer.geometry import PROBE_WIDTH_M, R_DOWN, ImageGeometry
+from sonographer.planning.config import CoarsePlannerConfig
 from sonographer.tracked.volume import ProjectionMask, Volume
 
 PoseRewardFn = Callable[[np.ndarray], np.ndarray]
 """Maps probe poses ``X_RefI`` (B, 4, 4) to rewards (B,)."""
-
-
-@dataclass
-class CoarsePlannerConfig:
-    """The virtual-pose grid and smoothing of the coarse planner (YAML section ``planner``).
-
-    Attributes:
-        xy_step_mm: grid step in x and y, mm (paper: 3).
-        rz_min_deg, rz_max_deg, rz_step_deg: R_z range [min, max) and step, degrees (paper: 0, 180, 5;
-            180 itself is the plane of 0 mirrored, so it is left out).
-        rx_min_deg, rx_max_deg, rx_step_deg: R_x range [min, max] and step, degrees (paper: -30, 30, 5).
-        window: moving-window size in cells along (x, y, R_z, R_x); odd numbers; 1 = no smoothing.
-        wrap_rz: continue the window across R_z = 0/180 with R_x mirrored (see the module docstring).
-        batch_size: images sliced and scored per batch.
-        margin_mm: keep poses whose probe line lies inside M_v shrunk by this much (0 = paper's rule).
-    """
-
-    xy_step_mm: float = 3.0
-    rz_min_deg: float = 0.0
-    rz_max_deg: float = 180.0
-    rz_step_deg: float = 5.0
-    rx_min_deg: float = -30.0
-    rx_max_deg: float = 30.0
-    rx_step_deg: float = 5.0
-    window: list[int] = field(default_factory=lambda: [3, 3, 3, 3])
-    wrap_rz: bool = True
-    batch_size: int = 256
-    margin_mm: float = 0.0
-
-    def validate(self) -> None:
-        """Raises :class:`SonographerError` for impossible values."""
-        if not self.xy_step_mm > 0 or not self.rz_step_deg > 0 or not self.rx_step_deg > 0:
-            raise SonographerError("planner steps (xy_step_mm, rz_step_deg, rx_step_deg) must be positive")
-        if not self.rz_max_deg > self.rz_min_deg or not self.rx_max_deg >= self.rx_min_deg:
-            raise SonographerError("planner ranges need rz_max_deg > rz_min_deg and rx_max_deg >= rx_min_deg")
-        if len(self.window) != 4 or any(int(w) < 1 or int(w) % 2 == 0 for w in self.window):
-            raise SonographerError(f"planner window must be 4 odd positive cell counts, got {self.window}")
-        if self.batch_size < 1:
-            raise SonographerError("planner batch_size must be at least 1")
 
 
 @dataclass

@@ -27,68 +27,12 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
 from typing import Callable, Generator
 
 import numpy as np
 
-from sonographer.errors import ConfigError
 from sonographer.geometry import probe_pose_from_vector
-
-STRATEGIES = ("grid", "pattern", "golden")
-
-
-@dataclass
-class FineSearchConfig:
-    """The fine search (YAML section ``fine_search``).
-
-    Attributes:
-        strategy: "grid" (paper), "pattern" or "golden" (fewer moves).
-        range_mm: half-width of the box in x and y, mm (paper: 10).
-        range_deg: half-width of the box in R_z and R_x, degrees (paper: 10).
-        step_mm: grid step and the pattern search's first step in x and y, mm (paper: 5).
-        step_deg: grid step and the pattern search's first step in R_z and R_x, degrees (paper: 5).
-        min_step_mm: pattern search stops below this translational step, mm.
-        min_step_deg: pattern search stops below this rotational step, degrees.
-        cycles: golden-section passes over the four axes.
-        golden_tol_mm: golden-section bracket width at which an axis search stops, mm (and the same
-            number in degrees for the angles).
-        max_moves: hard cap on robot moves (0 = no cap).
-    """
-
-    strategy: str = "pattern"
-    range_mm: float = 10.0
-    range_deg: float = 10.0
-    step_mm: float = 5.0
-    step_deg: float = 5.0
-    min_step_mm: float = 1.0
-    min_step_deg: float = 1.0
-    cycles: int = 2
-    golden_tol_mm: float = 1.0
-    max_moves: int = 0
-
-    def validate(self) -> None:
-        """Raises :class:`ConfigError` for an unknown strategy or non-positive sizes."""
-        if self.strategy not in STRATEGIES:
-            raise ConfigError(f"fine_search.strategy must be one of {', '.join(STRATEGIES)}, got '{self.strategy}'")
-        for name in ("range_mm", "range_deg", "step_mm", "step_deg", "min_step_mm", "min_step_deg",
-                     "golden_tol_mm"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"fine_search.{name} must be positive, got {getattr(self, name)}")
-        if self.cycles < 1:
-            raise ConfigError(f"fine_search.cycles must be at least 1, got {self.cycles}")
-        if self.max_moves < 0:
-            raise ConfigError(f"fine_search.max_moves must be >= 0, got {self.max_moves}")
-
-    def scale(self) -> np.ndarray:
-        """(4,) SI size of one unit of the normalised search space (one grid step): m, m, rad, rad."""
-        return np.array([self.step_mm * 1e-3, self.step_mm * 1e-3,
-                         math.radians(self.step_deg), math.radians(self.step_deg)])
-
-    def half_range_units(self) -> np.ndarray:
-        """(4,) half-width of the box in grid steps."""
-        return np.array([self.range_mm / self.step_mm] * 2 + [self.range_deg / self.step_deg] * 2)
-
+from sonographer.planning.config import STRATEGIES, FineSearchConfig  # noqa: F401  (STRATEGIES re-exported)
 
 def apply_offset(vector: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """Pose vector ``(x, y, z, rx, ry, rz)`` shifted by a search offset ``(dx, dy, drz, drx)`` (SI)."""

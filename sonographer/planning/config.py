@@ -1,0 +1,159 @@
+"""Configuration dataclasses of the acquisition loop: the scenario sections ``scan``, ``planner`` and
+``fine_search`` (see :mod:`sonographer.scenario`).  Light module (no numpy-heavy imports) so the
+scenario loader can use it.  Units: mm and degrees in field names, as everywhere at the YAML edge.
+
+No ``from __future__ import annotations`` here: ``yaml_load_typed`` reads the field types at run time.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sonographer.errors import ConfigError
+
+STRATEGIES = ("grid", "pattern", "golden")
+
+
+@dataclass
+class ScanConfig:
+    """The sweep over the region of interest (YAML section ``scan``).
+
+    Attributes:
+        region_mm: three points ``[[x, y], [x, y], [x, y]]`` on the phantom's top surface, in the
+            phantom frame Ph, mm, in order around the region (the second is the shared corner; paper
+            eq. 13).  Empty: the top face shrunk by ``margin_mm`` on every side.
+        margin_mm: margin of the automatic region, mm.
+        overlap_mm: overlap ``eps0`` of neighbouring sweep lines, mm.
+        speed_mm_s: probe speed along the sweep lines, mm/s.
+        contact_force_n: desired contact force during the sweep, the approach and the fine search, N.
+        hover_mm: height above the surface for moves between phases, mm.
+        spacing_mm: voxel size of the compounded volume, mm.
+        interpolation: compounding interpolation, "linear" or "nearest".
+        compounding: "maximum", "mean" or "latest".
+    """
+
+    region_mm: list[list[float]] = field(default_factory=list)
+    margin_mm: float = 20.0
+    overlap_mm: float = 5.0
+    speed_mm_s: float = 15.0
+    contact_force_n: float = 5.0
+    hover_mm: float = 15.0
+    spacing_mm: float = 0.5
+    interpolation: str = "linear"
+    compounding: str = "maximum"
+
+    def validate(self) -> None:
+        """Raises :class:`ConfigError` for impossible values."""
+        if self.region_mm and (len(self.region_mm) != 3 or any(len(p) != 2 for p in self.region_mm)):
+            raise ConfigError("scan.region_mm must be three [x, y] points in the phantom frame, mm")
+        if self.region_mm and not np.all(np.isfinite(np.asarray(self.region_mm, float))):
+            raise ConfigError("scan.region_mm holds a non-finite number")
+        for name in ("speed_mm_s", "contact_force_n", "hover_mm", "spacing_mm"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ConfigError(f"scan.{name} must be positive, got {getattr(self, name)}")
+        if not 0 <= self.overlap_mm:
+            raise ConfigError(f"scan.overlap_mm must be >= 0, got {self.overlap_mm}")
+        if self.contact_force_n >= 25.0:
+            raise ConfigError(f"scan.contact_force_n = {self.contact_force_n} N reaches the 25 N safety limit")
+
+
+@dataclass
+class CoarsePlannerConfig:
+    """The virtual-pose grid and smoothing of the coarse planner (YAML section ``planner``).
+
+    Attributes:
+        xy_step_mm: grid step in x and y, mm (paper: 3).
+        rz_min_deg, rz_max_deg, rz_step_deg: R_z range [min, max) and step, degrees (paper: 0, 180, 5;
+            180 itself is the plane of 0 mirrored, so it is left out).
+        rx_min_deg, rx_max_deg, rx_step_deg: R_x range [min, max] and step, degrees (paper: -30, 30, 5).
+        window: moving-window size in cells along (x, y, R_z, R_x); odd numbers; 1 = no smoothing.
+        wrap_rz: continue the window across R_z = 0/180 with R_x mirrored (see planning/coarse.py).
+        batch_size: images sliced and scored per batch.
+        margin_mm: keep poses whose probe line lies inside M_v shrunk by this much (0 = paper's rule).
+    """
+
+    xy_step_mm: float = 3.0
+    rz_min_deg: float = 0.0
+    rz_max_deg: float = 180.0
+    rz_step_deg: float = 5.0
+    rx_min_deg: float = -30.0
+    rx_max_deg: float = 30.0
+    rx_step_deg: float = 5.0
+    window: list[int] = field(default_factory=lambda: [3, 3, 3, 3])
+    wrap_rz: bool = True
+    batch_size: int = 256
+    margin_mm: float = 0.0
+
+    def validate(self) -> None:
+        """Raises :class:`ConfigError` for impossible values."""
+        if not self.xy_step_mm > 0 or not self.rz_step_deg > 0 or not self.rx_step_deg > 0:
+            raise ConfigError("planner steps (xy_step_mm, rz_step_deg, rx_step_deg) must be positive")
+        if not self.rz_max_deg > self.rz_min_deg or not self.rx_max_deg >= self.rx_min_deg:
+            raise ConfigError("planner ranges need rz_max_deg > rz_min_deg and rx_max_deg >= rx_min_deg")
+        if len(self.window) != 4 or any(int(w) < 1 or int(w) % 2 == 0 for w in self.window):
+            raise ConfigError(f"planner window must be 4 odd positive cell counts, got {self.window}")
+        if self.batch_size < 1:
+            raise ConfigError("planner batch_size must be at least 1")
+        if self.margin_mm < 0:
+            raise ConfigError("planner margin_mm must be >= 0")
+
+
+@dataclass
+class FineSearchConfig:
+    """The fine search with the live probe (YAML section ``fine_search``).
+
+    Attributes:
+        strategy: "grid" (paper), "pattern" or "golden" (fewer moves).
+        range_mm: half-width of the box in x and y, mm (paper: 10).
+        range_deg: half-width of the box in R_z and R_x, degrees (paper: 10).
+        step_mm: grid step and the pattern search's first step in x and y, mm (paper: 5).
+        step_deg: grid step and the pattern search's first step in R_z and R_x, degrees (paper: 5).
+        min_step_mm: pattern search stops below this translational step, mm.
+        min_step_deg: pattern search stops below this rotational step, degrees.
+        cycles: golden-section passes over the four axes.
+        golden_tol_mm: golden-section bracket width at which an axis search stops, mm (and the same
+            number in degrees for the angles).
+        max_moves: hard cap on robot moves (0 = no cap).
+        move_speed_mm_s: probe speed between search poses, mm/s.
+        turn_speed_deg_s: probe turning speed between search poses, deg/s.
+        settle_s: wait after each move before the image is scored, s.
+    """
+
+    strategy: str = "pattern"
+    range_mm: float = 10.0
+    range_deg: float = 10.0
+    step_mm: float = 5.0
+    step_deg: float = 5.0
+    min_step_mm: float = 1.0
+    min_step_deg: float = 1.0
+    cycles: int = 2
+    golden_tol_mm: float = 1.0
+    max_moves: int = 0
+    move_speed_mm_s: float = 20.0
+    turn_speed_deg_s: float = 20.0
+    settle_s: float = 0.25
+
+    def validate(self) -> None:
+        """Raises :class:`ConfigError` for an unknown strategy or non-positive sizes."""
+        if self.strategy not in STRATEGIES:
+            raise ConfigError(f"fine_search.strategy must be one of {', '.join(STRATEGIES)}, got '{self.strategy}'")
+        for name in ("range_mm", "range_deg", "step_mm", "step_deg", "min_step_mm", "min_step_deg",
+                     "golden_tol_mm", "move_speed_mm_s", "turn_speed_deg_s"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"fine_search.{name} must be positive, got {getattr(self, name)}")
+        if self.cycles < 1:
+            raise ConfigError(f"fine_search.cycles must be at least 1, got {self.cycles}")
+        if self.max_moves < 0:
+            raise ConfigError(f"fine_search.max_moves must be >= 0, got {self.max_moves}")
+        if self.settle_s < 0:
+            raise ConfigError(f"fine_search.settle_s must be >= 0, got {self.settle_s}")
+
+    def scale(self) -> np.ndarray:
+        """(4,) SI size of one unit of the normalised search space (one grid step): m, m, rad, rad."""
+        return np.array([self.step_mm * 1e-3, self.step_mm * 1e-3,
+                         math.radians(self.step_deg), math.radians(self.step_deg)])
+
+    def half_range_units(self) -> np.ndarray:
+        """(4,) half-width of the box in grid steps."""
+        return np.array([self.range_mm / self.step_mm] * 2 + [self.range_deg / self.step_deg] * 2)
