@@ -83,6 +83,25 @@ class Texture:
     seed: int = 0
 
 
+class GridPoints:
+    """Points ``p_a[i] + p_b[j]`` (Na x Nb of them) with cheap coordinates in any rigid frame.
+
+    ``components(R, c)`` returns the coordinates of the points in a frame whose axes are the columns
+    of ``R`` (3 x 3, in Ph) and whose origin is ``c`` (3,), as three float32 arrays (Na, Nb).
+    """
+
+    def __init__(self, p_a: np.ndarray, p_b: np.ndarray) -> None:
+        self.p_a = p_a
+        self.p_b = p_b
+
+    def components(self, R: np.ndarray | None = None, c: np.ndarray | None = None):
+        R = np.eye(3) if R is None else np.asarray(R, dtype=float)
+        c = np.zeros(3) if c is None else np.asarray(c, dtype=float)
+        a = ((self.p_a - c) @ R).astype(np.float32)
+        b = (self.p_b @ R).astype(np.float32)
+        return tuple(a[:, i, None] + b[None, :, i] for i in range(3))
+
+
 AIR = Tissue("air", None, 0.0004, 0.0)
 """Label 0 of every phantom: outside the block.  Nearly total reflection, no signal beyond."""
 
@@ -93,7 +112,7 @@ class Phantom:
 
     Attributes:
         name: built-in name (see :func:`list_phantoms`).
-        kind: "vessel" | "kidney" | "heart".
+        kind: "vessel" | "kidney" | "heart" ("calibration" for the two calibration blocks).
         material: block material, "gel" | "wax" (the station picks contact stiffness from it).
         box_size_m: (3,) block length along x_Ph, width along y_Ph, height along z_Ph, metres.
         target_kind: "line" (a vessel centerline) or "point" (a standard pose).
@@ -128,11 +147,23 @@ class Phantom:
     def labels(self, p_PhQ: np.ndarray) -> np.ndarray:
         """Tissue labels (uint8 (...)) at points ``p_PhQ`` (..., 3), metres in Ph; 0 outside the block."""
         p = np.asarray(p_PhQ, dtype=float)
-        out = np.where(self.inside_block(p), 1, 0).astype(np.uint8)
-        self._paint_inclusions(p, out)
+        flat = p.reshape(-1, 3)
+        return self.labels_grid(flat, np.zeros((1, 3))).reshape(p.shape[:-1])
+
+    def labels_grid(self, p_a: np.ndarray, p_b: np.ndarray) -> np.ndarray:
+        """Tissue labels (uint8 (Na, Nb)) at the points ``p_a[i] + p_b[j]``, metres in Ph.
+
+        The B-mode model evaluates an image plane as depth offsets ``p_a`` (one per row) plus lateral
+        offsets ``p_b`` (one per column); this form costs a few operations per pixel.
+        """
+        pts = GridPoints(np.asarray(p_a, dtype=float).reshape(-1, 3), np.asarray(p_b, dtype=float).reshape(-1, 3))
+        x, y, z = pts.components()
+        L, W, H = self.box_size_m
+        out = ((np.abs(x) <= L / 2) & (np.abs(y) <= W / 2) & (z <= 0.0) & (z >= -H)).astype(np.uint8)
+        self._paint_inclusions(pts, out)
         return out
 
-    def _paint_inclusions(self, p: np.ndarray, out: np.ndarray) -> None:
+    def _paint_inclusions(self, pts: "GridPoints", out: np.ndarray) -> None:
         """Writes the labels of the inclusions (vessels, organ parts) into ``out`` where inside."""
         raise NotImplementedError
 
@@ -188,12 +219,19 @@ class Vessel:
         u = rot_z(self.yaw_rad) @ rot_y(-self.inclination_rad) @ np.array([1.0, 0.0, 0.0])
         return u / np.linalg.norm(u)
 
-    def distance_to_axis(self, p: np.ndarray) -> np.ndarray:
-        """Distance (...) of points p (..., 3) from the centerline, metres."""
-        d = p - np.asarray(self.center_Ph)
+    def frame(self) -> np.ndarray:
+        """Rotation (3, 3) whose first column is the centerline direction."""
         u = self.direction()
-        along = d @ u
-        return np.linalg.norm(d - along[..., None] * u, axis=-1)
+        v = np.cross([0.0, 0.0, 1.0], u)
+        if np.linalg.norm(v) < 1e-9:
+            v = np.array([0.0, 1.0, 0.0])
+        v /= np.linalg.norm(v)
+        return np.column_stack([u, v, np.cross(u, v)])
+
+    def inside(self, pts: "GridPoints") -> np.ndarray:
+        """True (Na, Nb) where the points lie in the lumen."""
+        _, qv, qw = pts.components(self.frame(), np.asarray(self.center_Ph))
+        return qv * qv + qw * qw <= np.float32((self.diameter_m / 2) ** 2)
 
 
 @dataclass(frozen=True)
@@ -203,13 +241,15 @@ class VesselPhantom(Phantom):
     vessels: tuple[Vessel, ...] = ()
     target_index: int = 0
 
-    def _paint_inclusions(self, p: np.ndarray, out: np.ndarray) -> None:
+    def _paint_inclusions(self, pts: GridPoints, out: np.ndarray) -> None:
         lumen = self.tissue_index("lumen")
         inside = out > 0
         for vessel in self.vessels:
-            out[inside & (vessel.distance_to_axis(p) <= vessel.diameter_m / 2)] = lumen
+            out[inside & vessel.inside(pts)] = lumen
 
     def centerline_Ph(self) -> tuple[np.ndarray, np.ndarray]:
+        if not self.vessels:
+            raise SonographerError(f"phantom {self.name} has no vessel and no target")
         vessel = self.vessels[self.target_index]
         return np.asarray(vessel.center_Ph, dtype=float).copy(), vessel.direction()
 
@@ -231,31 +271,32 @@ class OrganPhantom(Phantom):
         """Pose (4, 4) of the organ frame O in Ph."""
         return make_transform(rot_z(self.yaw_rad), np.asarray(self.center_Ph, dtype=float))
 
-    def points_O(self, p: np.ndarray) -> np.ndarray:
-        """Points p (..., 3) in Ph expressed in the organ frame O."""
-        X = self.X_PhO()
-        return (p - X[:3, 3]) @ X[:3, :3]
 
     def standard_pose_Ph(self) -> np.ndarray:
         c = np.asarray(self.center_Ph, dtype=float)
         return probe_pose_from_vector(c[0], c[1], 0.0, 0.0, 0.0, self.yaw_rad)
 
-    def _paint_inclusions(self, p: np.ndarray, out: np.ndarray) -> None:
+    def _paint_inclusions(self, pts: GridPoints, out: np.ndarray) -> None:
         inside = out > 0
-        q = self.points_O(p)
+        X = self.X_PhO()
+        q = pts.components(X[:3, :3], X[:3, 3])
         for name, mask in self._parts_O(q):
             out[inside & mask] = self.tissue_index(name)
 
-    def _parts_O(self, q: np.ndarray) -> list[tuple[str, np.ndarray]]:
-        """Organ parts as (tissue name, mask) in painting order (later parts overwrite earlier)."""
+    def _parts_O(self, q: tuple[np.ndarray, np.ndarray, np.ndarray]) -> list[tuple[str, np.ndarray]]:
+        """Organ parts as (tissue name, mask) in painting order (later parts overwrite earlier), from
+        the point coordinates ``q = (x, y, z)`` in the organ frame O."""
         raise NotImplementedError
 
 
-def _ellipsoid_radius(q: np.ndarray, center: tuple[float, float, float],
-                      semi_axes: tuple[float, float, float]) -> np.ndarray:
-    """Normalised ellipsoid radius sqrt(sum(((q - c) / a)^2)) (...) of points q (..., 3)."""
-    d = (q - np.asarray(center)) / np.asarray(semi_axes)
-    return np.sqrt(np.sum(d * d, axis=-1))
+def _ellipsoid_radius2(q: tuple[np.ndarray, ...], center: tuple[float, float, float],
+                       semi_axes: tuple[float, float, float]) -> np.ndarray:
+    """Squared normalised ellipsoid radius sum(((q_i - c_i) / a_i)^2) of points q = (x, y, z)."""
+    out = None
+    for qi, ci, ai in zip(q, center, semi_axes):
+        t = (qi - np.float32(ci)) * np.float32(1.0 / ai)
+        out = t * t if out is None else out + t * t
+    return out
 
 
 @dataclass(frozen=True)
@@ -274,15 +315,14 @@ class KidneyPhantom(OrganPhantom):
     sinus_fraction: float = 0.42
     hilum_radius_fraction: float = 0.55
 
-    def _parts_O(self, q: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    def _parts_O(self, q: tuple[np.ndarray, np.ndarray, np.ndarray]) -> list[tuple[str, np.ndarray]]:
         a = np.asarray(self.semi_axes_m)
-        rho = _ellipsoid_radius(q, (0.0, 0.0, 0.0), tuple(a))
-        hilum_c = np.array([0.0, a[1] * 1.05, 0.0])
-        notch = np.linalg.norm(q - hilum_c, axis=-1) < self.hilum_radius_fraction * a[1]
-        bean = (rho <= 1.0) & ~notch
-        inner = _ellipsoid_radius(q, (0.0, 0.0, 0.0), tuple(np.maximum(a - self.cortex_m, 1e-4))) <= 1.0
-        sinus_c = (0.0, 0.35 * a[1], 0.0)
-        sinus = _ellipsoid_radius(q, sinus_c, tuple(self.sinus_fraction * a * np.array([1.0, 1.0, 0.9]))) <= 1.0
+        r_notch = self.hilum_radius_fraction * a[1]
+        notch = _ellipsoid_radius2(q, (0.0, 1.05 * a[1], 0.0), (r_notch, r_notch, r_notch)) < 1.0
+        bean = (_ellipsoid_radius2(q, (0.0, 0.0, 0.0), tuple(a)) <= 1.0) & ~notch
+        inner = _ellipsoid_radius2(q, (0.0, 0.0, 0.0), tuple(np.maximum(a - self.cortex_m, 1e-4))) <= 1.0
+        sinus_axes = tuple(self.sinus_fraction * a * np.array([1.0, 1.0, 0.9]))
+        sinus = _ellipsoid_radius2(q, (0.0, 0.35 * a[1], 0.0), sinus_axes) <= 1.0
         return [("cortex", bean), ("medulla", bean & inner), ("sinus", bean & inner & sinus)]
 
 
@@ -291,7 +331,7 @@ class HeartPhantom(OrganPhantom):
     """Chicken-heart-like cone: a muscular wall around a left and a right ventricle.
 
     The outer surface is a cone-like solid of revolution about O's x axis (base at x = -L/2, apex at
-    x = +L/2) with radius ``R (s)^0.6`` where s = (L/2 - x)/L, squashed vertically by
+    x = +L/2) with radius ``R sqrt(s)`` where s = (L/2 - x)/L (a paraboloid), squashed vertically by
     ``vertical_scale``.  The left ventricle is a narrower copy inside it, the right ventricle a
     crescent on the +y side outside the septum.
 
@@ -307,27 +347,31 @@ class HeartPhantom(OrganPhantom):
     wall_m: float = 0.0045
     vertical_scale: float = 0.85
 
-    def _radius(self, x: np.ndarray, scale: float = 1.0) -> np.ndarray:
-        s = np.clip((self.length_m / 2 - x) / self.length_m, 0.0, 1.0)
-        return scale * self.base_radius_m * np.power(s, 0.6)
+    def _radius2(self, x: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """Squared radius (Na, Nb) of the outer surface (times ``scale``) at axial positions x."""
+        s = np.clip((np.float32(self.length_m / 2) - x) * np.float32(1.0 / self.length_m), 0.0, 1.0)
+        return np.float32((scale * self.base_radius_m) ** 2) * s
 
-    def _parts_O(self, q: np.ndarray) -> list[tuple[str, np.ndarray]]:
-        x, y, z = q[..., 0], q[..., 1], q[..., 2] / self.vertical_scale
-        r = np.sqrt(y * y + z * z)
-        in_length = (x >= -self.length_m / 2) & (x <= self.length_m / 2)
-        outer = in_length & (r <= self._radius(x))
-        # Left ventricle: shifted a little to -y, closed by wall at the base and the apex.
-        lv_scale = 1.0 - self.wall_m / self.base_radius_m
-        y_lv = y + 0.12 * self.base_radius_m
-        r_lv = np.sqrt(y_lv * y_lv + z * z)
-        lv_len = (x >= -self.length_m / 2 + 0.6 * self.wall_m) & (x <= self.length_m / 2 - 1.6 * self.wall_m)
-        lv = outer & lv_len & (r_lv <= 0.62 * self._radius(x, lv_scale))
-        # Right ventricle: crescent on the +y side, over the basal two thirds.
-        y_rv = y - 0.42 * self.base_radius_m
-        r_rv = np.sqrt(y_rv * y_rv + (1.3 * z) ** 2)
-        rv_len = (x >= -self.length_m / 2 + 0.6 * self.wall_m) & (x <= self.length_m / 6)
-        septum = r_lv <= 0.62 * self._radius(x, lv_scale) + 0.5 * self.wall_m
-        rv = outer & rv_len & (r_rv <= 0.45 * self._radius(x)) & ~septum
+    def _parts_O(self, q: tuple[np.ndarray, np.ndarray, np.ndarray]) -> list[tuple[str, np.ndarray]]:
+        x, y = q[0], q[1]
+        z = q[2] * np.float32(1.0 / self.vertical_scale)
+        z2 = z * z
+        half = self.length_m / 2
+        outer_r2 = self._radius2(x)
+        outer = (x >= -half) & (x <= half) & (y * y + z2 <= outer_r2)
+        # Left ventricle: a narrower paraboloid shifted a little to -y, closed at the base and apex.
+        lv_scale = 0.62 * (1.0 - self.wall_m / self.base_radius_m)
+        y_lv = y + np.float32(0.12 * self.base_radius_m)
+        r2_lv = y_lv * y_lv + z2
+        lv_r2 = self._radius2(x, lv_scale)
+        lv_len = (x >= -half + 0.6 * self.wall_m) & (x <= half - 1.6 * self.wall_m)
+        lv = outer & lv_len & (r2_lv <= lv_r2)
+        # Right ventricle: a crescent on the +y side over the basal two thirds, outside the septum.
+        y_rv = y - np.float32(0.42 * self.base_radius_m)
+        r2_rv = y_rv * y_rv + np.float32(1.69) * z2
+        rv_len = (x >= -half + 0.6 * self.wall_m) & (x <= self.length_m / 6)
+        septum_r = np.sqrt(lv_r2) + np.float32(0.5 * self.wall_m)
+        rv = outer & rv_len & (r2_rv <= np.float32(0.45 ** 2) * outer_r2) & (r2_lv > septum_r * septum_r)
         return [("myocardium", outer), ("chamber", lv | rv)]
 
 
@@ -340,16 +384,16 @@ def _gel_tissues() -> tuple[Tissue, ...]:
 
 def _kidney_tissues(medulla_db: float = -11.0) -> tuple[Tissue, ...]:
     return (AIR,
-            Tissue("wax", -4.0, 1.75, 0.90),
-            Tissue("cortex", -1.0, 1.62, 0.80),
-            Tissue("medulla", medulla_db, 1.60, 0.70),
+            Tissue("wax", -6.0, 1.75, 0.60),
+            Tissue("cortex", 0.0, 1.62, 0.65),
+            Tissue("medulla", medulla_db, 1.60, 0.55),
             Tissue("sinus", 6.0, 1.38, 0.60))
 
 
 def _heart_tissues() -> tuple[Tissue, ...]:
     return (AIR,
-            Tissue("wax", -4.0, 1.75, 0.90),
-            Tissue("myocardium", 1.0, 1.68, 0.90),
+            Tissue("wax", -6.0, 1.75, 0.60),
+            Tissue("myocardium", 2.0, 1.68, 0.65),
             Tissue("chamber", -30.0, 1.58, 0.20))
 
 
@@ -400,16 +444,36 @@ def _build(name: str) -> Phantom:
                         "sparse texture",
             center_Ph=(-0.003, 0.002, -0.021), yaw_rad=np.deg2rad(-12.0),
             length_m=0.046, base_radius_m=0.011, wall_m=0.0055, vertical_scale=0.9)
-    raise SonographerError(f"unknown phantom {name!r}; known phantoms: {', '.join(list_phantoms())}")
+    if name in ("calibration_speckle", "calibration_cyst"):
+        vessels = ((Vessel((0.0, 0.0, -CYST_DEPTH_M), 2 * CYST_RADIUS_M, yaw_rad=np.pi / 2),)
+                   if name == "calibration_cyst" else ())
+        return VesselPhantom(
+            name=name, kind="calibration", material="gel", box_size_m=gel_box, target_kind="line",
+            tissues=_gel_tissues(), texture=Texture(20000.0, 0.0, 0.0, seed=5),
+            description="gel block with fully developed speckle" + (
+                f" and an anechoic cylindrical cyst ({2 * CYST_RADIUS_M * 1e3:.0f} mm, "
+                f"{CYST_DEPTH_M * 1e3:.0f} mm deep, along y_Ph)" if vessels else ""),
+            vessels=vessels, target_index=0)
+    raise SonographerError(f"unknown phantom {name!r}; known phantoms: "
+                           f"{', '.join(list_phantoms(include_calibration=True))}")
 
+
+CYST_RADIUS_M = 0.003
+"""Radius of the calibration cyst (``calibration_cyst``), metres."""
+
+CYST_DEPTH_M = 0.020
+"""Depth of the calibration cyst's centre below the surface, metres."""
 
 _NAMES = ("vessel_seen", "vessel_unseen", "kidney_seen", "kidney_unseen", "heart_seen", "heart_unseen")
+_CALIBRATION = ("calibration_speckle", "calibration_cyst")
 _CACHE: dict[str, Phantom] = {}
 
 
-def list_phantoms() -> list[str]:
-    """Names of the built-in phantoms."""
-    return list(_NAMES)
+def list_phantoms(include_calibration: bool = False) -> list[str]:
+    """Names of the built-in phantoms; ``include_calibration`` adds the two calibration blocks
+    (``calibration_speckle``: homogeneous fully developed speckle; ``calibration_cyst``: the same with
+    an anechoic cylinder across the image plane, the phantom shared with the pymust validation)."""
+    return list(_NAMES) + (list(_CALIBRATION) if include_calibration else [])
 
 
 def get_phantom(name: str) -> Phantom:

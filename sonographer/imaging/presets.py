@@ -1,0 +1,126 @@
+"""Acquisition presets of the B-mode model and the pulse/beam predictions that go with them.
+
+The paper's two settings (linear probe, 128 elements, 38.4 mm aperture):
+
+- ``"vascular"``: depth 5.0 cm, 7.6 MHz, transmit focus 3.1 cm, gain 66 dB, dynamic range 88 dB.
+- ``"exvivo"``:   depth 5.5 cm, 5.7 MHz, transmit focus 5.0 cm, gain 66 dB, dynamic range 88 dB.
+
+Resolution model (all FWHM of the two-way amplitude point-spread function, metres):
+
+- axial: Gaussian pulse envelope with ``sigma_t = sqrt(2 ln 2) / (pi B f0)``, so
+  ``FWHM_axial = c * 2.355 * sigma_t / 2`` (0.116 mm at 7.6 MHz, 0.155 mm at 5.7 MHz for B = 0.77);
+- lateral: ``0.886 * lambda * F#`` at the transmit focus with dynamic receive focusing at a constant
+  F-number, widening away from the focus like a Gaussian beam,
+  ``FWHM(z) = FWHM_f * sqrt(1 + ((z - z_f) / z_R)^2)``;
+- elevation: the same law for the fixed elevation lens (``F#_e = elevation focus / elevation
+  aperture``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from sonographer.errors import SonographerError
+from sonographer.geometry import ImageGeometry
+
+FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
+"""FWHM of a Gaussian in units of its standard deviation (2.3548)."""
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Scanner settings of one acquisition preset (SI units).
+
+    Attributes:
+        name: preset name.
+        depth_m: imaging depth, metres.
+        center_frequency_hz: transmit centre frequency f0, Hz.
+        focus_m: transmit focal depth, metres.
+        gain_db: display gain, dB (brightness; 66 dB in the paper, 48 dB for the unseen vessel 2*).
+        dynamic_range_db: displayed dynamic range, dB (88 dB).
+        fractional_bandwidth: -6 dB fractional bandwidth B of the two-way pulse.
+        speed_of_sound_m_s: assumed speed of sound c, m/s.
+        f_number: receive/transmit F-number at the focus (lateral resolution).
+        lateral_rayleigh_m: distance from the focus over which the lateral beam widens by sqrt(2), m.
+        elevation_focus_m: elevation lens focal depth, metres.
+        elevation_f_number: elevation F-number at the lens focus.
+        elevation_rayleigh_m: distance from the lens focus over which the elevation beam widens by
+            sqrt(2), metres.
+        tgc_db_cm_mhz: time-gain compensation slope (compensates this one-way attenuation), dB/cm/MHz.
+        reference_db: envelope level (dB re 1) shown black at gain 0; pixel value is
+            ``255 / DR * (20 log10(envelope) + gain_db - reference_db)`` clipped to [0, 255].
+    """
+
+    name: str
+    depth_m: float
+    center_frequency_hz: float
+    focus_m: float
+    gain_db: float = 66.0
+    dynamic_range_db: float = 88.0
+    fractional_bandwidth: float = 0.77
+    speed_of_sound_m_s: float = 1540.0
+    f_number: float = 2.0
+    lateral_rayleigh_m: float = 0.030
+    elevation_focus_m: float = 0.020
+    elevation_f_number: float = 5.0
+    elevation_rayleigh_m: float = 0.017
+    tgc_db_cm_mhz: float = 0.5
+    reference_db: float = 26.0
+
+    @property
+    def wavelength_m(self) -> float:
+        """Wavelength c / f0, metres."""
+        return self.speed_of_sound_m_s / self.center_frequency_hz
+
+    def axial_fwhm_m(self) -> float:
+        """FWHM of the pulse envelope along the beam, metres (also the predicted axial speckle size)."""
+        sigma_t = np.sqrt(2.0 * np.log(2.0)) / (np.pi * self.fractional_bandwidth * self.center_frequency_hz)
+        return float(self.speed_of_sound_m_s * FWHM_PER_SIGMA * sigma_t / 2.0)
+
+    def lateral_fwhm_m(self, depth_m: float | np.ndarray | None = None) -> float | np.ndarray:
+        """Lateral FWHM of the two-way beam at ``depth_m`` (default: the focus), metres."""
+        z = self.focus_m if depth_m is None else np.asarray(depth_m, dtype=float)
+        focal = 0.886 * self.wavelength_m * self.f_number
+        out = focal * np.sqrt(1.0 + ((z - self.focus_m) / self.lateral_rayleigh_m) ** 2)
+        return float(out) if np.ndim(out) == 0 else out
+
+    def elevation_fwhm_m(self, depth_m: float | np.ndarray | None = None) -> float | np.ndarray:
+        """Elevation FWHM of the two-way beam at ``depth_m`` (default: the lens focus), metres."""
+        z = self.elevation_focus_m if depth_m is None else np.asarray(depth_m, dtype=float)
+        focal = 0.886 * self.wavelength_m * self.elevation_f_number
+        out = focal * np.sqrt(1.0 + ((z - self.elevation_focus_m) / self.elevation_rayleigh_m) ** 2)
+        return float(out) if np.ndim(out) == 0 else out
+
+    def geometry(self, rows: int = 256, cols: int = 256) -> ImageGeometry:
+        """The image geometry of this preset (its depth, the probe width) with ``rows`` x ``cols`` pixels."""
+        return ImageGeometry(depth_m=self.depth_m, rows=int(rows), cols=int(cols))
+
+    def with_gain(self, gain_db: float | None) -> "Preset":
+        """This preset with another gain (``None`` keeps it)."""
+        return self if gain_db is None else replace(self, gain_db=float(gain_db))
+
+
+_PRESETS = {
+    "vascular": Preset("vascular", depth_m=0.050, center_frequency_hz=7.6e6, focus_m=0.031),
+    "exvivo": Preset("exvivo", depth_m=0.055, center_frequency_hz=5.7e6, focus_m=0.050,
+                     elevation_focus_m=0.025, tgc_db_cm_mhz=0.55),
+}
+
+
+def list_presets() -> list[str]:
+    """Names of the built-in presets."""
+    return list(_PRESETS)
+
+
+def get_preset(name: str | Preset, gain_db: float | None = None) -> Preset:
+    """Returns the preset ``name`` (or ``name`` itself if it is a Preset), optionally with another gain.
+
+    An unknown name raises :class:`SonographerError` listing the known presets.
+    """
+    if isinstance(name, Preset):
+        return name.with_gain(gain_db)
+    if name not in _PRESETS:
+        raise SonographerError(f"unknown preset {name!r}; known presets: {', '.join(_PRESETS)}")
+    return _PRESETS[name].with_gain(gain_db)
