@@ -176,10 +176,7 @@ def _add_imaging(builder: DiagramBuilder, scenario: Scenario, phantom, X_WPh: np
     from sonographer.geometry import ImageGeometry
 
     im = scenario.imaging
-    preset = get_preset(im.preset)
-    if im.gain_db > 0:
-        import dataclasses
-        preset = dataclasses.replace(preset, gain_db=im.gain_db)
+    preset = get_preset(im.preset, im.gain_db if im.gain_db > 0 else None)
     geometry = ImageGeometry(depth_m=preset.depth_m, rows=im.rows, cols=im.cols)
     synth = builder.AddNamedSystem("us_image_synthesizer", UsImageSynthesizer(
         phantom, RigidTransform(X_WPh), preset, geometry, period_s=im.period_s, seed=im.seed))
@@ -190,7 +187,7 @@ def _add_imaging(builder: DiagramBuilder, scenario: Scenario, phantom, X_WPh: np
 
 
 def SolveProbeIK(control_plant: MultibodyPlant, X_WI: np.ndarray, q_seed: np.ndarray | None = None,
-                 position_tolerance_m: float = 1e-4, angle_tolerance_rad: float = 1e-3,
+                 position_tolerance_m: float = 1e-5, angle_tolerance_rad: float = 1e-4,
                  what: str = "probe pose") -> np.ndarray:
     """Joint angles (7,) placing the imaging frame I at ``X_WI`` (4, 4), within joint limits.
 

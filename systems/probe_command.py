@@ -47,12 +47,16 @@ class ProbeCommandPlan:
         X_WI: (K, 4, 4) desired probe poses at the knots.
         forces_N: (K,) desired contact force on the segment that starts at each knot, N (0: pose mode).
         phases: (K,) phase name of the segment that starts at each knot (one of :data:`PHASES`).
+        profiles: (K,) time scaling of the segment that starts at each knot: "linear" (constant
+            speed), "accel" (speed rising linearly from 0, s -> s^2) or "decel" (falling to 0,
+            s -> 2 s - s^2); default all "linear".
     """
 
     times_s: np.ndarray
     X_WI: np.ndarray
     forces_N: np.ndarray
     phases: list[str] = field(default_factory=list)
+    profiles: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.times_s = np.asarray(self.times_s, float)
@@ -60,8 +64,12 @@ class ProbeCommandPlan:
         self.forces_N = np.asarray(self.forces_N, float)
         if not self.phases:
             self.phases = ["press"] * len(self.times_s)
-        if not (len(self.times_s) == len(self.X_WI) == len(self.forces_N) == len(self.phases)):
-            raise ValueError("ProbeCommandPlan: times, poses, forces and phases must have equal lengths")
+        if not self.profiles:
+            self.profiles = ["linear"] * len(self.times_s)
+        if not (len(self.times_s) == len(self.X_WI) == len(self.forces_N) == len(self.phases) == len(self.profiles)):
+            raise ValueError("ProbeCommandPlan: times, poses, forces, phases and profiles must have equal lengths")
+        if any(p not in ("linear", "accel", "decel") for p in self.profiles):
+            raise ValueError("ProbeCommandPlan: profiles must be 'linear', 'accel' or 'decel'")
         if np.any(np.diff(self.times_s) <= 0):
             raise ValueError("ProbeCommandPlan: knot times must increase")
         self._quats = np.array([_quat_wxyz(X[:3, :3]) for X in self.X_WI])
@@ -84,6 +92,11 @@ class ProbeCommandPlan:
         if k >= len(self.times_s) - 1:
             return self.X_WI[-1].copy()
         s = min(1.0, max(0.0, (t - self._times_list[k]) / (self._times_list[k + 1] - self._times_list[k])))
+        profile = self.profiles[k]
+        if profile == "accel":
+            s = s * s
+        elif profile == "decel":
+            s = s * (2.0 - s)
         X = np.eye(4)
         X[:3, 3] = (1 - s) * self.X_WI[k, :3, 3] + s * self.X_WI[k + 1, :3, 3]
         if self._same_rotation[k]:
@@ -117,7 +130,7 @@ def make_press_plan(X_WI_surface: np.ndarray, force_N: float, press_s: float, *,
                     standoff_m: float = 0.002, approach_speed_m_s: float = 0.02, slide_m: float = 0.0,
                     slide_speed_m_s: float = 0.01, slide_direction_W: np.ndarray | None = None,
                     hold_s: float = 0.5, depth_m: float = 0.0, slow_zone_m: float = 0.010,
-                    contact_speed_m_s: float = 0.01) -> ProbeCommandPlan:
+                    contact_speed_m_s: float = 0.01, slide_ramp_s: float = 0.4) -> ProbeCommandPlan:
     """The press scenario: hover above the surface point, approach, press, optionally slide, retract.
 
     Args:
@@ -136,6 +149,9 @@ def make_press_plan(X_WI_surface: np.ndarray, force_N: float, press_s: float, *,
         slow_zone_m, contact_speed_m_s: the last ``slow_zone_m`` before the standoff point (and the
             whole pose-mode descent below it) are covered at ``contact_speed_m_s``, so that the probe
             meets the surface no faster than the controller's guarded approach.
+        slide_ramp_s: the slide speeds up and slows down over this time (constant acceleration),
+            so the slide starts and stops without a velocity step; the slide lasts
+            ``slide_m / slide_speed_m_s + slide_ramp_s``.
     """
     X_s = np.asarray(X_WI_surface, float)
     n = X_s[:3, 2]  # z_I, into the tissue
@@ -147,6 +163,7 @@ def make_press_plan(X_WI_surface: np.ndarray, force_N: float, press_s: float, *,
 
     t = 0.0
     times, poses, forces, phases = [t], [at(-hover_m)], [0.0], ["approach"]
+    profiles: list[str] = []
     slow_start = min(hover_m, standoff_m + slow_zone_m)
     t += (hover_m - slow_start) / approach_speed_m_s
     if hover_m > slow_start:
@@ -160,8 +177,17 @@ def make_press_plan(X_WI_surface: np.ndarray, force_N: float, press_s: float, *,
             d = X_s[:3, 0] if slide_direction_W is None else np.asarray(slide_direction_W, float)
             d = d - n * (n @ d)
             d /= np.linalg.norm(d)
-            times.append(t), poses.append(at(-standoff_m)), forces.append(force_N), phases.append("slide")
-            t += slide_m / slide_speed_m_s
+            # speed ramps up over ramp_s and down over ramp_s (each covering v ramp_s / 2)
+            ramp_s = min(slide_ramp_s, slide_m / slide_speed_m_s)
+            ramp_m = 0.5 * slide_speed_m_s * ramp_s
+            for distance, duration, profile in ((0.0, ramp_s, "accel"),
+                                                (ramp_m, slide_m / slide_speed_m_s - ramp_s, "linear"),
+                                                (slide_m - ramp_m, ramp_s, "decel")):
+                if duration <= 1e-9:
+                    continue
+                times.append(t), poses.append(at(-standoff_m, d * distance)), forces.append(force_N)
+                phases.append("slide"), profiles.append(profile)
+                t += duration
             shift = d * slide_m
             times.append(t), poses.append(at(-standoff_m, shift)), forces.append(force_N), phases.append("hold")
             t += hold_s
@@ -177,7 +203,16 @@ def make_press_plan(X_WI_surface: np.ndarray, force_N: float, press_s: float, *,
         times.append(t), poses.append(at(depth_m)), forces.append(0.0), phases.append("retract")
         t += (hover_m + depth_m) / approach_speed_m_s
         times.append(t), poses.append(at(-hover_m)), forces.append(0.0), phases.append("done")
-    return ProbeCommandPlan(np.array(times), np.array(poses), np.array(forces), phases)
+    profiles = profiles_for(phases, profiles)
+    return ProbeCommandPlan(np.array(times), np.array(poses), np.array(forces), phases, profiles)
+
+
+def profiles_for(phases: list[str], slide_profiles: list[str]) -> list[str]:
+    """Profiles for knots: the slide knots take ``slide_profiles`` in order, all others "linear"."""
+    out, it = [], iter(slide_profiles)
+    for phase in phases:
+        out.append(next(it, "linear") if phase == "slide" else "linear")
+    return out
 
 
 class ProbeCommandSource(LeafSystem):
