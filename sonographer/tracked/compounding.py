@@ -185,6 +185,7 @@ class _State:
     acc: np.ndarray          # PLUS accumulation buffer (0..65535)
     hit: np.ndarray          # bool: any pixel landed here (weight >= 0.125 for maximum/latest)
     last: np.ndarray         # latest: sequence number of the last contribution per voxel (-1: none)
+    max1: np.ndarray         # linear maximum: max(value + 1) per voxel, 0 where never hit; last entry = dump
     stats: dict[str, int] = field(default_factory=lambda: {"contributions": 0, "pixels_inside": 0,
                                                             "rounds": 0, "acc_saturated": 0,
                                                             "contributions_seen": 0})
@@ -253,6 +254,30 @@ def _mean_linear(state: _State, vox: np.ndarray, values: np.ndarray, weights: np
         state.stats["rounds"] += 1
 
 
+def _maximum_linear(state: _State, values: np.ndarray, base_vox: np.ndarray, rx: np.ndarray, fx: np.ndarray,
+                    w_yz: dict, corners: list, offsets: list) -> None:
+    """Trilinear MAXIMUM with preallocated buffers (the hot path of the default settings).
+
+    ``state.max1`` holds max(value + 1) per voxel (0: never hit), so one ``np.maximum.at`` per corner
+    updates both the maximum and the hit mask; splats below the weight threshold go to a dump voxel.
+    """
+    n = values.size
+    plus_one = values.astype(np.uint16) + 1
+    w = np.empty(n, dtype=np.int32)
+    low = np.empty(n, dtype=bool)
+    vox = np.empty(n, dtype=base_vox.dtype)
+    dump = state.max1.size - 1
+    for (dx, dy, dz), offset in zip(corners, offsets):
+        np.multiply(fx if dx else rx, w_yz[(dy, dz)], out=w)      # fixed * fixed, rounded (fast_multiply)
+        w += FIXED_ONE >> 1
+        w >>= FIXED_BITS
+        np.less(w, MIN_SPLAT_WEIGHT, out=low)
+        np.add(base_vox, offset, out=vox)
+        np.copyto(vox, dump, where=low)
+        np.maximum.at(state.max1, vox, plus_one)
+        state.stats["contributions"] += n - int(np.count_nonzero(low))
+
+
 def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: range, rows: range,
                  grid: tuple[int, int, int], config: CompoundingConfig) -> None:
     """Pastes one frame; ``A_fixed`` (3, 4) int64 maps (col, row, 0, 1) to voxel coordinates in 1/16384."""
@@ -303,7 +328,8 @@ def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: ra
         return
     base = P >> FIXED_BITS
     fx, fy, fz = P & (FIXED_ONE - 1)
-    base_vox = (base[2].astype(np.int64) * ny + base[1]) * nx + base[0]
+    index_type = np.int32 if nx * ny * nz + nx * ny + nx + 2 < 2**31 else np.int64
+    base_vox = (base[2].astype(index_type) * ny + base[1]) * nx + base[0]
     rx, ry, rz = FIXED_ONE - fx, FIXED_ONE - fy, FIXED_ONE - fz
     w_yz = {(0, 0): _fixed_mul(ry, rz), (0, 1): _fixed_mul(ry, fz), (1, 0): _fixed_mul(fy, rz),
             (1, 1): _fixed_mul(fy, fz)}
@@ -319,6 +345,9 @@ def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: ra
         state.stats["contributions"] += int(vox.size)
         state.hit[vox] = True
         _mean_linear(state, vox, values[used // 8].astype(np.int64), weights[used].astype(np.int64))
+        return
+    if config.compounding == "maximum":
+        _maximum_linear(state, values, base_vox, rx, fx, w_yz, corners, offsets)
         return
     frame_offset = state.stats["contributions_seen"]
     state.stats["contributions_seen"] += 8 * int(values.size)
@@ -365,10 +394,12 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
     spacing = np.asarray(config.spacing_m, dtype=float)
     rows, cols = seq.image_shape
     col_range, row_range, _ = _clip_ranges(config, rows, cols)
+    linear_max = config.interpolation == "linear" and config.compounding == "maximum"
     state = _State(out=np.zeros(n_vox, dtype=np.int64 if config.compounding == "mean" else np.uint8),
                    acc=np.zeros(n_vox if config.compounding == "mean" else 0, dtype=np.int64),
                    hit=np.zeros(n_vox, dtype=bool),
-                   last=np.full(n_vox if config.compounding == "latest" else 0, -1, dtype=np.int64))
+                   last=np.full(n_vox if config.compounding == "latest" else 0, -1, dtype=np.int64),
+                   max1=np.zeros(n_vox + 1 if linear_max else 0, dtype=np.uint16))
     frames = range(len(seq_used))
     if progress:
         from tqdm import tqdm
@@ -381,6 +412,9 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
         A[:, :3] = X[:3, :3] / spacing[:, None]
         A[:, 3] = (X[:3, 3] - origin) / spacing
         _paste_frame(state, seq_used.frames[k], _fixed(A), col_range, row_range, grid, config)
+    if linear_max:
+        state.hit = state.max1[:-1] > 0
+        state.out = np.where(state.hit, state.max1[:-1] - 1, 0).astype(np.uint8)
     paste_s = time.perf_counter() - start
     data = state.out.astype(np.uint8).reshape(nz, ny, nx)
     # PLUS's accumulation buffer is non-zero where a pixel was pasted, except that trilinear MAXIMUM
