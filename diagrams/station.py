@@ -147,7 +147,7 @@ def MakeAcquisitionStation(scenario: Scenario, meshcat=None, *, return_handles: 
     builder.ExportOutput(controller.GetOutputPort("controller_status"), "controller_status")
 
     if scenario.imaging.enabled:
-        _add_imaging(builder, scenario, phantom, X_WPh, sensor)
+        _add_imaging(builder, scenario, phantom, X_WPh, sensor, meshcat)
 
     if meshcat is not None:
         vis = scenario.visualization
@@ -165,7 +165,8 @@ def MakeAcquisitionStation(scenario: Scenario, meshcat=None, *, return_handles: 
     return diagram
 
 
-def _add_imaging(builder: DiagramBuilder, scenario: Scenario, phantom, X_WPh: np.ndarray, sensor) -> None:
+def _add_imaging(builder: DiagramBuilder, scenario: Scenario, phantom, X_WPh: np.ndarray, sensor,
+                 meshcat=None) -> None:
     """Adds the B-mode synthesizer (imaging engineer's systems/us_image_synthesizer.py) when present."""
     try:
         from sonographer.systems.us_image_synthesizer import UsImageSynthesizer
@@ -179,7 +180,7 @@ def _add_imaging(builder: DiagramBuilder, scenario: Scenario, phantom, X_WPh: np
     preset = get_preset(im.preset, im.gain_db if im.gain_db > 0 else None)
     geometry = ImageGeometry(depth_m=preset.depth_m, rows=im.rows, cols=im.cols)
     synth = builder.AddNamedSystem("us_image_synthesizer", UsImageSynthesizer(
-        phantom, RigidTransform(X_WPh), preset, geometry, period_s=im.period_s, seed=im.seed))
+        phantom, RigidTransform(X_WPh), preset, geometry, period_s=im.period_s, seed=im.seed, meshcat=meshcat))
     builder.Connect(sensor.GetOutputPort("X_WI"), synth.GetInputPort("X_WI"))
     builder.Connect(sensor.GetOutputPort("contact_force"), synth.GetInputPort("contact_force"))
     builder.ExportOutput(synth.GetOutputPort("bmode_image"), "bmode_image")

@@ -1,0 +1,42 @@
+"""The station with imaging enabled exports the B-mode image and its pose."""
+
+import numpy as np
+import pytest
+
+from sonographer.scenario import load_scenario
+
+
+def test_imaging_ports_give_an_image_on_the_probe_plane():
+    pytest.importorskip("sonographer.systems.us_image_synthesizer")
+    from pydrake.math import RigidTransform
+    from pydrake.systems.analysis import Simulator
+
+    from sonographer.diagrams.station import (MakeAcquisitionStation, SetStationInitialConfiguration,
+                                              SolveProbeIK)
+    from sonographer.geometry import probe_pose_from_vector
+
+    scenario = load_scenario()
+    scenario.imaging.enabled = True
+    scenario.imaging.rows, scenario.imaging.cols = 32, 24
+    station, h = MakeAcquisitionStation(scenario, return_handles=True)
+    names = [station.get_output_port(i).get_name() for i in range(station.num_output_ports())]
+    assert "bmode_image" in names and "X_WImage" in names
+    X_WI = h.X_WPh @ probe_pose_from_vector(0.0, 0.0, -0.0005)
+    q0 = SolveProbeIK(h.control_plant, X_WI)
+    simulator = Simulator(station)
+    context = simulator.get_mutable_context()
+    SetStationInitialConfiguration(station, context, q0)
+    station.GetInputPort("X_WI_desired").FixValue(context, RigidTransform(X_WI))
+    station.GetInputPort("contact_force_desired").FixValue(context, [0.0])
+    simulator.Initialize()
+    image = station.GetOutputPort("bmode_image").Eval(context)
+    assert image.dtype == np.uint8 and image.shape == (32, 24)
+    X_WImage = station.GetOutputPort("X_WImage").Eval(context)
+    # pixel (col 0, row 0) lies on the probe face, half a pixel in from the -x_I end
+    p00 = X_WImage @ np.array([0.0, 0.0, 0.0, 1.0])
+    X_WI_meas = station.GetOutputPort("X_WI").Eval(context).GetAsMatrix4()
+    p_I = np.linalg.inv(X_WI_meas) @ p00
+    geometry_dx = 0.0375 / 24
+    assert p_I[0] == pytest.approx(-0.0375 / 2 + 0.5 * geometry_dx, abs=1e-9)
+    assert p_I[1] == pytest.approx(0.0, abs=1e-9)
+    assert 0 < p_I[2] < 0.01
