@@ -342,8 +342,8 @@ class HeartPhantom(OrganPhantom):
         vertical_scale: outer shape scale along z_O (a heart resting on its side is flatter).
     """
 
-    length_m: float = 0.040
-    base_radius_m: float = 0.013
+    length_m: float = 0.034
+    base_radius_m: float = 0.012
     wall_m: float = 0.0045
     vertical_scale: float = 0.85
 
@@ -434,16 +434,16 @@ def _build(name: str) -> Phantom:
         return HeartPhantom(
             name=name, kind="heart", material="wax", box_size_m=wax_box, target_kind="point",
             tissues=_heart_tissues(), texture=Texture(400.0, 0.1, 2.0, seed=41),
-            description="wax, chicken-heart-like cone 40 mm long, base radius 13 mm, centred 22 mm deep",
+            description="wax, chicken-heart-like cone 34 mm long, base radius 12 mm, centred 22 mm deep",
             center_Ph=(0.0, 0.0, -0.022), yaw_rad=0.0)
     if name == "heart_unseen":
         return HeartPhantom(
             name=name, kind="heart", material="wax", box_size_m=wax_box, target_kind="point",
             tissues=_heart_tissues(), texture=Texture(180.0, 0.3, 4.0, seed=43),
-            description="wax, slimmer cone 46 mm long, base radius 11 mm, yawed -12 deg, wall 5.5 mm, "
+            description="wax, slimmer cone 38 mm long, base radius 10 mm, yawed -12 deg, wall 4 mm, "
                         "sparse texture",
             center_Ph=(-0.003, 0.002, -0.021), yaw_rad=np.deg2rad(-12.0),
-            length_m=0.046, base_radius_m=0.011, wall_m=0.0055, vertical_scale=0.9)
+            length_m=0.038, base_radius_m=0.010, wall_m=0.004, vertical_scale=0.9)
     if name in ("calibration_speckle", "calibration_cyst"):
         vessels = ((Vessel((0.0, 0.0, -CYST_DEPTH_M), 2 * CYST_RADIUS_M, yaw_rad=np.pi / 2),)
                    if name == "calibration_cyst" else ())

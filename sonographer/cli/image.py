@@ -1,0 +1,284 @@
+"""``sonographer image``, ``sonographer bench imaging`` and ``sonographer validate-imaging``.
+
+Examples::
+
+    sonographer image --phantom vessel_seen --pose 0 -12 0 0 0 0 --out vessel.png
+    sonographer image --phantom vessel_unseen --pose 0 12 0 0 0 0 --gain-db 48 --out v2star.png
+    sonographer image --phantom kidney_seen --pose 0 0 -1 0 5 0 --preset exvivo --force 8 --out k.png
+    sonographer bench imaging --report bench_imaging.json
+    sonographer validate-imaging --report validate_imaging.json      # needs pymust, minutes
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+
+def _default_preset(phantom) -> str:
+    return "vascular" if phantom.kind in ("vessel", "calibration") else "exvivo"
+
+
+def register(subparsers) -> None:
+    """Adds ``sonographer image`` and ``sonographer validate-imaging``."""
+    p = subparsers.add_parser(
+        "image", help="synthesize one B-mode image of a phantom at a probe pose",
+        description="Synthesize a B-mode image (8-bit PNG) of a built-in phantom for a probe pose given "
+                    "in the phantom frame (mm and degrees; see sonographer.geometry for the pose vector).")
+    p.add_argument("--phantom", required=True, help="phantom name (see sonographer phantom --list)")
+    p.add_argument("--pose", nargs=6, type=float, required=True, metavar=("X", "Y", "Z", "RX", "RY", "RZ"),
+                   help="probe pose in the phantom frame: x y z in mm (z = 0 on the surface, negative "
+                        "pressed in), rx ry rz in degrees")
+    p.add_argument("--preset", default=None, help="vascular or exvivo (default: by phantom kind)")
+    p.add_argument("--gain-db", type=float, default=None, help="display gain, dB (default: the preset's 66)")
+    p.add_argument("--force", type=float, default=5.0, help="contact force, N (0: no contact; default 5)")
+    p.add_argument("--rows", type=int, default=256, help="image rows (default 256)")
+    p.add_argument("--cols", type=int, default=256, help="image columns (default 256)")
+    p.add_argument("--seed", type=int, default=0, help="speckle seed (default 0)")
+    p.add_argument("--out", required=True, help="output PNG")
+    p.add_argument("--report", default=None, help="write a JSON report here")
+    p.set_defaults(func=run_image)
+
+    v = subparsers.add_parser(
+        "validate-imaging", help="compare the B-mode model with pymust (SIMUS) on the shared cyst phantom",
+        description="Simulate the shared small cyst phantom with pymust (optional extra 'validate') and with "
+                    "our model; compare speckle SNR, speckle size and cyst contrast; save a JSON report "
+                    "(and optionally a PNG of both envelopes).  Takes minutes.")
+    v.add_argument("--scatterers-per-cell", type=float, default=20.0,
+                   help="pymust scatterers per resolution cell (default 20; time grows linearly)")
+    v.add_argument("--receive-f-number", type=float, default=2.0, help="pymust receive F-number (default 2)")
+    v.add_argument("--seed", type=int, default=0, help="seed of pymust's scatterers and our speckle")
+    v.add_argument("--figure", default=None, help="write a PNG of both envelope images here")
+    v.add_argument("--report", default="validate_imaging.json", help="JSON report (default validate_imaging.json)")
+    v.set_defaults(func=run_validate)
+
+
+def register_bench(bench_subparsers) -> None:
+    """Adds ``sonographer bench imaging``."""
+    b = bench_subparsers.add_parser(
+        "imaging", help="live image time, slicing time and speckle statistics",
+        description="Median time of a 256 x 256 live image, batched trilinear slicing time per image, and "
+                    "speckle SNR / axial and lateral speckle FWHM (homogeneous region at the focus, before "
+                    "log compression) at each preset against the pulse/beam predictions.")
+    b.add_argument("--images", type=int, default=60, help="live images to time (default 60)")
+    b.add_argument("--slices", type=int, default=64, help="poses per slicing batch (default 64)")
+    b.add_argument("--report", default=None, help="write the JSON report here")
+    b.set_defaults(func=run_bench)
+
+
+# ------------------------------------------------------------------------------------------ image
+def run_image(args: argparse.Namespace) -> int:
+    import cv2
+    import numpy as np
+
+    from sonographer.errors import SonographerError
+    from sonographer.geometry import probe_pose_from_vector
+    from sonographer.imaging.bmode import BModeSimulator
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.imaging.presets import get_preset
+    from sonographer.reporting import atomic_write_bytes, check_output_path, write_json_report
+
+    phantom = get_phantom(args.phantom)
+    preset = get_preset(args.preset or _default_preset(phantom), args.gain_db)
+    if args.rows < 2 or args.cols < 2:
+        raise SonographerError(f"--rows and --cols must be at least 2, got {args.rows} x {args.cols}")
+    out = check_output_path(args.out)
+    x, y, z, rx, ry, rz = args.pose
+    X_PhI = probe_pose_from_vector(x / 1e3, y / 1e3, z / 1e3, np.deg2rad(rx), np.deg2rad(ry), np.deg2rad(rz))
+    sim = BModeSimulator(phantom, preset, geometry=preset.geometry(args.rows, args.cols), seed=args.seed)
+    t0 = time.perf_counter()
+    image = sim.image(X_PhI, args.force)
+    elapsed_ms = (time.perf_counter() - t0) * 1e3
+    ok, png = cv2.imencode(".png", image)
+    if not ok:
+        raise SonographerError(f"cannot encode {out} as PNG")
+    atomic_write_bytes(out, png.tobytes())
+    report = {"command": "image", "phantom": phantom.name, "preset": preset.name, "gain_db": preset.gain_db,
+              "pose_mm_deg": list(args.pose), "contact_force_N": args.force, "rows": args.rows,
+              "cols": args.cols, "seed": args.seed, "image_ms": elapsed_ms, "mean_grey": float(image.mean()),
+              "out": str(out)}
+    if args.report:
+        write_json_report(args.report, report)
+    print(f"wrote {out} ({args.rows} x {args.cols}, {phantom.name}, {preset.name}, gain {preset.gain_db:g} dB, "
+          f"mean grey {image.mean():.1f}, {elapsed_ms:.1f} ms)")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------ bench
+def speckle_figures(preset_name: str, seed: int = 0) -> dict[str, float]:
+    """Speckle SNR and FWHM at the focus of ``preset_name`` on a grid fine enough for the pulse.
+
+    Homogeneous fully developed speckle (``calibration_speckle``), envelope before log compression,
+    a window of +-4 mm around the transmit focus; figures in mm with the pulse/beam predictions.
+    """
+    from sonographer.geometry import ImageGeometry, probe_pose_from_vector
+    from sonographer.imaging.bmode import BModeSimulator
+    from sonographer.imaging.presets import get_preset
+    from sonographer.imaging.speckle import envelope_snr, speckle_size
+
+    preset = get_preset(preset_name)
+    dz = preset.axial_fwhm_m() / 5
+    geometry = ImageGeometry(depth_m=preset.depth_m, rows=int(round(preset.depth_m / dz)), cols=1024)
+    sim = BModeSimulator("calibration_speckle", preset, geometry=geometry, seed=seed)
+    env = sim.envelope(probe_pose_from_vector(0.005, 0.01, 0.0, 0.0, 0.0, 0.4), 5.0)
+    r0, w = int(preset.focus_m / geometry.dz), int(0.004 / geometry.dz)
+    r0 = min(r0, geometry.rows - w - 1)
+    region = env[r0 - w:r0 + w, 100:-100]
+    region = region / region.mean(axis=1, keepdims=True)
+    axial, lateral = speckle_size(region, geometry.dz, geometry.dx, max_lag=200)
+    pred_ax, pred_lat = preset.axial_fwhm_m(), preset.lateral_fwhm_m(geometry.dz * r0)
+    return {"speckle_snr": envelope_snr(region), "speckle_fwhm_axial_mm": axial * 1e3,
+            "speckle_fwhm_lateral_mm": lateral * 1e3, "predicted_fwhm_axial_mm": pred_ax * 1e3,
+            "predicted_fwhm_lateral_mm": pred_lat * 1e3, "axial_relative_error": axial / pred_ax - 1,
+            "lateral_relative_error": lateral / pred_lat - 1, "grid_rows": geometry.rows,
+            "grid_cols": geometry.cols, "depth_window_mm": [(r0 - w) * geometry.dz * 1e3,
+                                                           (r0 + w) * geometry.dz * 1e3]}
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from sonographer.geometry import ImageGeometry, probe_pose_from_vector
+    from sonographer.imaging.bmode import BModeSimulator
+    from sonographer.imaging.slicing import slice_volume
+    from sonographer.reporting import write_json_report
+    from sonographer.tracked.volume import Volume
+
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+    from tqdm import tqdm
+
+    rng = np.random.default_rng(0)
+    sim = BModeSimulator("vessel_seen", "vascular")
+    poses = [probe_pose_from_vector(rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(-0.002, 0.0),
+                                    rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(-np.pi, np.pi))
+             for _ in range(max(args.images, 1))]
+    sim.image(poses[0])
+    times = []
+    for X in tqdm(poses, desc="live images", file=sys.stderr, leave=False):
+        t0 = time.perf_counter()
+        sim.image(X, 5.0)
+        times.append((time.perf_counter() - t0) * 1e3)
+    live_ms = statistics.median(times)
+    # Slicing: a B-mode-sized uint8 volume (0.3 mm voxels, 150 x 110 x 60 mm) and batches of poses.
+    shape = (200, 367, 500)
+    data = rng.integers(0, 255, shape, dtype=np.uint8)
+    volume = Volume(data, origin_m=np.array([-0.075, -0.055, -0.06]), spacing_m=np.full(3, 0.3e-3),
+                    covered=np.ones(shape, dtype=bool))
+    geometry = ImageGeometry(depth_m=0.05)
+    n = max(args.slices, 1)
+    vertical = np.stack([probe_pose_from_vector(rng.uniform(-0.04, 0.04), rng.uniform(-0.03, 0.03), 0.0,
+                                                0.0, 0.0, rng.uniform(-np.pi, np.pi)) for _ in range(n)])
+    oblique = np.stack([probe_pose_from_vector(rng.uniform(-0.04, 0.04), rng.uniform(-0.03, 0.03), 0.0,
+                                               rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3),
+                                               rng.uniform(-np.pi, np.pi)) for _ in range(n)])
+    slice_volume(volume, vertical[:2], geometry)
+    t0 = time.perf_counter()
+    slice_volume(volume, vertical, geometry)
+    slice_ms = (time.perf_counter() - t0) * 1e3 / n
+    t0 = time.perf_counter()
+    slice_volume(volume, oblique, geometry)
+    oblique_ms = (time.perf_counter() - t0) * 1e3 / n
+    speckle = {name: speckle_figures(name) for name in tqdm(("vascular", "exvivo"), desc="speckle",
+                                                              file=sys.stderr, leave=False)}
+    report = {
+        "command": "bench imaging",
+        "live_image_ms": live_ms,
+        "live_image_ms_p90": float(np.percentile(times, 90)),
+        "live_image_shape": [sim.geometry.rows, sim.geometry.cols],
+        "slice_ms_per_image": slice_ms,
+        "slice_ms_per_image_oblique": oblique_ms,
+        "slice_batch": n,
+        "slice_volume_shape_zyx": list(shape),
+        "speckle_snr": speckle["vascular"]["speckle_snr"],
+        "speckle_fwhm_axial_mm": speckle["vascular"]["speckle_fwhm_axial_mm"],
+        "speckle_fwhm_lateral_mm": speckle["vascular"]["speckle_fwhm_lateral_mm"],
+        "speckle_by_preset": speckle,
+        "targets": {"live_image_ms": 20.0, "slice_ms_per_image": 2.0, "speckle_snr": [1.81, 2.01],
+                    "speckle_fwhm_relative_error": 0.25},
+        "load_average_1min": os.getloadavg()[0],
+        "cpu_count": os.cpu_count(),
+    }
+    print(f"live 256 x 256 image: {live_ms:.1f} ms median (target <= 20)")
+    print(f"slicing: {slice_ms:.2f} ms per image vertical planes, {oblique_ms:.2f} ms oblique (target <= 2)")
+    for name, s in speckle.items():
+        print(f"{name}: speckle SNR {s['speckle_snr']:.3f}; FWHM axial {s['speckle_fwhm_axial_mm']:.3f} mm "
+              f"(predicted {s['predicted_fwhm_axial_mm']:.3f}), lateral {s['speckle_fwhm_lateral_mm']:.3f} mm "
+              f"(predicted {s['predicted_fwhm_lateral_mm']:.3f})")
+    print(f"load average {report['load_average_1min']:.2f} on {os.cpu_count()} cores")
+    if args.report:
+        write_json_report(args.report, report)
+    return 0
+
+
+# --------------------------------------------------------------------------------------- validate
+def run_validate(args: argparse.Namespace) -> int:
+    from sonographer.imaging import validation as val
+    from sonographer.reporting import check_output_path, write_json_report
+
+    report_path = check_output_path(args.report)
+    config = val.ValidationConfig(scatterers_per_cell=args.scatterers_per_cell,
+                                  receive_f_number=args.receive_f_number, seed=args.seed)
+    x, z = val.grid(config)
+    ours_env, ours_s = val.run_ours(config, seed=args.seed)
+    ours = val.measure(ours_env, x, z)
+    print(f"ours: {ours_s:.1f} s, {ours}", file=sys.stderr)
+    print("running pymust (minutes) ...", file=sys.stderr)
+    theirs_env, theirs_s, n_scatterers = val.run_pymust(config)
+    theirs = val.measure(theirs_env, x, z)
+    comparison = val.compare(ours, theirs)
+    preset = val.matched_preset(config)
+    report = {"command": "validate-imaging", "config": val.config_dict(config), "pymust_version": "0.1.9",
+              "pymust_scatterers": n_scatterers, "pymust_seconds": theirs_s, "ours_seconds": ours_s,
+              "matched_preset": {"center_frequency_hz": preset.center_frequency_hz,
+                                 "fractional_bandwidth_two_way": preset.fractional_bandwidth,
+                                 "f_number_two_way_equivalent": preset.f_number,
+                                 "predicted_fwhm_axial_mm": preset.axial_fwhm_m() * 1e3,
+                                 "predicted_fwhm_lateral_mm": preset.lateral_fwhm_m() * 1e3},
+              "ours": ours, "pymust": theirs, "comparison": comparison,
+              "all_within_25_percent": all(v["within_tolerance"] for k, v in comparison.items()
+                                           if k != "cyst_contrast_db"),
+              "load_average_1min": os.getloadavg()[0]}
+    if args.figure:
+        _validation_figure(args.figure, x, z, ours_env, theirs_env)
+        report["figure"] = args.figure
+    write_json_report(report_path, report)
+    for key, v in comparison.items():
+        if key == "cyst_contrast_db":
+            print(f"cyst contrast: ours {v['ours']:.1f} dB, pymust {v['pymust']:.1f} dB")
+        else:
+            print(f"{key}: ours {v['ours']:.3f}, pymust {v['pymust']:.3f} ({100 * v['relative_difference']:+.0f} %)")
+    print(f"report: {report_path}")
+    return 0
+
+
+def _validation_figure(path, x, z, ours, theirs) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from sonographer.reporting import atomic_write_bytes
+
+    fig, axes = plt.subplots(1, 2, figsize=(8, 5))
+    extent = [x[0] * 1e3, x[-1] * 1e3, z[-1] * 1e3, z[0] * 1e3]
+    for ax, env, title in zip(axes, (ours, theirs), ("sonographer", "pymust (SIMUS)")):
+        db = 20 * np.log10(env / np.median(env) + 1e-9)
+        ax.imshow(db, cmap="gray", vmin=-40, vmax=10, extent=extent, aspect="equal")
+        ax.set_title(title)
+        ax.set_xlabel("x (mm)")
+    axes[0].set_ylabel("depth (mm)")
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
