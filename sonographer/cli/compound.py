@@ -156,7 +156,8 @@ def run_compound_command(args) -> int:
         "spacing_mm": (volume.spacing_m * 1000).tolist(),
         "covered_fraction": volume.covered_fraction(), "nonzero_fraction": float((volume.data > 0).mean()),
         "holes_filled": meta["holes_filled"], "pixels_inside": meta["pixels_inside"],
-        "read_s": read_s, "compound_s": meta["compound_s"], "load_average": _load_avg(),
+        "read_s": read_s, "compound_s": meta["compound_s"], "compound_cpu_s": meta["compound_cpu_s"],
+        "load_average": _load_avg(),
     }
     nx, ny, nz = meta["grid_size"]
     print(f"compounded {meta['frames_compounded']} frames ({seq.metadata['skipped_count']} skipped) into "
@@ -231,23 +232,25 @@ def run_bench_command(args) -> int:
         seq = read_sequence(sweep, config=folder / config_name)
         read_s = time.perf_counter() - start
         config = config_from_plus(folder / config_name)
-        times, paste = [], []
+        times, paste, cpu = [], [], []
         volume = None
         for _ in range(args.repeats):
             volume = compound(seq, config)
             times.append(volume.metadata["compound_s"])
             paste.append(volume.metadata["paste_s"])
+            cpu.append(volume.metadata["compound_cpu_s"])
         agreement = compare_volumes(volume, read_volume(folder / reference_name))
         results[name] = {
             "frames": len(seq), "grid_size": volume.metadata["grid_size"], "read_s": read_s,
             "compound_s_runs": times, "compound_s_median": statistics.median(times), "compound_s_min": min(times),
-            "paste_s_median": statistics.median(paste),
+            "paste_s_median": statistics.median(paste), "compound_cpu_s_median": statistics.median(cpu),
             "identical_fraction_vs_plus": agreement.get("identical_fraction"),
             "within_2_fraction_vs_plus": agreement.get("within_tolerance_fraction"),
         }
         r = results[name]
         print(f"{name}: {r['frames']} frames -> {r['grid_size']} voxels: compound median {r['compound_s_median']:.3f} s "
-              f"(min {r['compound_s_min']:.3f} s, paste {r['paste_s_median']:.3f} s, read {read_s:.3f} s); "
+              f"(min {r['compound_s_min']:.3f} s, CPU {r['compound_cpu_s_median']:.3f} s, paste {r['paste_s_median']:.3f} s, "
+              f"read {read_s:.3f} s); "
               f"vs PLUS: {100 * (r['identical_fraction_vs_plus'] or 0):.3f} % identical, "
               f"{100 * (r['within_2_fraction_vs_plus'] or 0):.3f} % within +-2")
     load = _load_avg()

@@ -185,6 +185,7 @@ class _State:
     acc: np.ndarray          # PLUS accumulation buffer (0..65535)
     hit: np.ndarray          # bool: any pixel landed here (weight >= 0.125 for maximum/latest)
     last: np.ndarray         # latest: sequence number of the last contribution per voxel (-1: none)
+    count: np.ndarray        # nearest mean: pixels averaged per voxel (PLUS's buffer is 256 x count)
     max1: np.ndarray         # linear maximum: max(value + 1) per voxel, 0 where never hit; last entry = dump
     stats: dict[str, int] = field(default_factory=lambda: {"contributions": 0, "pixels_inside": 0,
                                                             "rounds": 0, "acc_saturated": 0,
@@ -195,43 +196,52 @@ def _rank_rounds(vox: np.ndarray) -> list[np.ndarray]:
     """Splits contributions into rounds: round r holds each voxel's r-th contribution (in given order).
 
     Returns a list of index arrays into ``vox``; inside a round every voxel occurs at most once.
+    Consecutive contributions to the same voxel (runs, most of them for fine pixels in coarse voxels)
+    are ranked together, so only the runs are sorted.
     """
-    if vox.size == 0:
+    n = vox.size
+    if n == 0:
         return []
-    keys = vox.astype(np.int32) if vox.max() < 2**31 else vox
-    order = np.argsort(keys, kind="stable")
-    sorted_vox = keys[order]
-    starts = np.flatnonzero(np.r_[True, sorted_vox[1:] != sorted_vox[:-1]])
-    group_start = np.repeat(starts, np.diff(np.r_[starts, sorted_vox.size]))
-    rank_sorted = np.arange(sorted_vox.size) - group_start
-    if rank_sorted.max() < 2**16:
-        rank_sorted = rank_sorted.astype(np.uint16)   # radix sort below
-    by_rank = np.argsort(rank_sorted, kind="stable")
-    counts = np.bincount(rank_sorted)
-    bounds = np.r_[0, np.cumsum(counts)]
-    members = order[by_rank]
-    return [members[bounds[r]:bounds[r + 1]] for r in range(counts.size)]
+    run_start = np.flatnonzero(np.r_[True, vox[1:] != vox[:-1]])
+    run_length = np.diff(np.r_[run_start, n])
+    run_vox = vox[run_start]
+    keys = run_vox.astype(np.int32) if run_vox.max() < 2**31 else run_vox
+    order = np.argsort(keys, kind="stable")                 # runs of one voxel, in pixel order
+    sorted_keys = keys[order]
+    lengths = run_length[order]
+    ends = np.cumsum(lengths)
+    group_first = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+    group_base = np.repeat(ends[group_first] - lengths[group_first], np.diff(np.r_[group_first, order.size]))
+    run_offset = np.empty(order.size, dtype=np.int64)
+    run_offset[order] = ends - lengths - group_base          # contributions to the voxel before this run
+    rank = np.repeat(run_offset - run_start, run_length) + np.arange(n)
+    if rank.max() < 2**16:
+        rank = rank.astype(np.uint16)                       # radix sort below
+    by_rank = np.argsort(rank, kind="stable")
+    bounds = np.r_[0, np.cumsum(np.bincount(rank))]
+    return [by_rank[bounds[r]:bounds[r + 1]] for r in range(bounds.size - 1)]
 
 
 def _mean_nearest(state: _State, vox: np.ndarray, values: np.ndarray) -> None:
     """PLUS nearest-neighbour MEAN: ``out = (256 v + out acc) // (acc + 256)`` per pixel, in order.
 
-    Once a voxel's buffer passes 65279 (255 pixels) PLUS switches to ``out = v / 256 + out 255 / 256``.
+    With ``acc = 256 k`` after k pixels this is ``out = (v + out k) // (k + 1)``; ``state.count`` holds
+    k.  Once a voxel's buffer passes 65279 (k = 255) PLUS switches to ``out = v / 256 + out 255 / 256``.
     """
+    saturation = ACC_THRESHOLD // ACC_MULTIPLIER + 1        # k = 255: acc = 65280 > 65279
     for members in _rank_rounds(vox):
         x = vox[members]
         v = values[members]
-        a = state.acc[x]
-        o = state.out[x]
-        new_acc = a + ACC_MULTIPLIER
-        new_out = (v * ACC_MULTIPLIER + o * a) // new_acc
-        saturated = a > ACC_THRESHOLD
+        k = state.count[x].astype(np.int32)
+        o = state.out[x].astype(np.int32)
+        new_out = (v + o * k) // (k + 1)
+        saturated = k >= saturation
         if saturated.any():
-            new_out = np.where(saturated, np.trunc(v * (1.0 / 256) + o * (255.0 / 256)).astype(np.int64), new_out)
-            new_acc = np.where(saturated, a, np.minimum(new_acc, ACC_MAXIMUM))
+            new_out = np.where(saturated, np.trunc(v * (1.0 / 256) + o * (255.0 / 256)).astype(np.int32), new_out)
+            k = np.where(saturated, k - 1, k)
             state.stats["acc_saturated"] += int(np.count_nonzero(saturated))
         state.out[x] = new_out
-        state.acc[x] = new_acc
+        state.count[x] = k + 1
         state.stats["rounds"] += 1
 
 
@@ -324,7 +334,7 @@ def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: ra
             changed = np.flatnonzero(state.last >= frame_offset)
             state.out[changed] = values[state.last[changed] - frame_offset]
         else:
-            _mean_nearest(state, vox, values.astype(np.int64))
+            _mean_nearest(state, vox, values.astype(np.int32))
         return
     base = P >> FIXED_BITS
     fx, fy, fz = P & (FIXED_ONE - 1)
@@ -381,6 +391,7 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
     from sonographer.tracked.holes import fill_holes  # local import: holes imports nothing from here
 
     start = time.perf_counter()
+    start_cpu = time.process_time()
     if len(seq) == 0:
         raise DataError("empty sweep: the sequence has no frames to compound")
     used = np.arange(0, len(seq), config.skip_interval)
@@ -395,8 +406,11 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
     rows, cols = seq.image_shape
     col_range, row_range, _ = _clip_ranges(config, rows, cols)
     linear_max = config.interpolation == "linear" and config.compounding == "maximum"
-    state = _State(out=np.zeros(n_vox, dtype=np.int64 if config.compounding == "mean" else np.uint8),
-                   acc=np.zeros(n_vox if config.compounding == "mean" else 0, dtype=np.int64),
+    linear_mean = config.interpolation == "linear" and config.compounding == "mean"
+    nearest_mean = config.interpolation == "nearest" and config.compounding == "mean"
+    state = _State(out=np.zeros(n_vox, dtype=np.int64 if linear_mean else np.uint8),
+                   acc=np.zeros(n_vox if linear_mean else 0, dtype=np.int64),
+                   count=np.zeros(n_vox if nearest_mean else 0, dtype=np.uint16),
                    hit=np.zeros(n_vox, dtype=bool),
                    last=np.full(n_vox if config.compounding == "latest" else 0, -1, dtype=np.int64),
                    max1=np.zeros(n_vox + 1 if linear_max else 0, dtype=np.uint16))
@@ -419,14 +433,21 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
     data = state.out.astype(np.uint8).reshape(nz, ny, nx)
     # PLUS's accumulation buffer is non-zero where a pixel was pasted, except that trilinear MAXIMUM
     # writes it only where the value rose (so where the maximum is > 0).
-    if config.compounding == "mean":
+    if linear_mean:
         known = state.acc != 0
+    elif nearest_mean:
+        known = state.count != 0
     elif config.compounding == "maximum" and config.interpolation == "linear":
         known = state.out > 0
     else:
         known = state.hit
     known = known.reshape(nz, ny, nx)
-    acc = state.acc.reshape(nz, ny, nx) if config.compounding == "mean" else known * ACC_MULTIPLIER
+    if linear_mean:
+        acc = state.acc.reshape(nz, ny, nx)
+    elif nearest_mean:
+        acc = np.minimum(state.count.astype(np.int64) * ACC_MULTIPLIER, ACC_MAXIMUM).reshape(nz, ny, nx)
+    else:
+        acc = known * ACC_MULTIPLIER
     covered = state.hit.reshape(nz, ny, nx)
     filled_count = 0
     if config.hole_filling:
@@ -434,9 +455,11 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
         filled_count = int(filled.sum())
         covered = covered | filled
     elapsed = time.perf_counter() - start
+    cpu = time.process_time() - start_cpu
     metadata = {
         "config": config.to_dict(), "frames_compounded": int(len(seq_used)), "grid_size": [nx, ny, nz],
         "origin_mm": (1000.0 * origin).tolist(), "paste_s": paste_s, "compound_s": elapsed,
+        "compound_cpu_s": cpu,
         "holes_filled": filled_count,
         **{k: v for k, v in state.stats.items() if k != "contributions_seen"},
         "source": seq.metadata.get("source"),

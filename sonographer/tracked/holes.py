@@ -83,13 +83,14 @@ def _stick(data: np.ndarray, known: np.ndarray, holes: np.ndarray, element: Hole
         any_good |= good
         steps.append((good, fwd, rvs))
     where = np.nonzero(any_good)
+    flat_sub = np.flatnonzero(any_good)                            # same voxels, flat index in the box
     flat = ((where[0] + pad) * strides[2] + (where[1] + pad) * strides[1] + (where[2] + pad)).astype(np.int64)
     weights = np.zeros((n_dir, flat.size))
     values = np.zeros((n_dir, flat.size))
     for i, (d, (good, fwd, rvs)) in enumerate(zip(STICK_DIRECTIONS, steps)):
-        g = good[where]
-        f = fwd[where].astype(np.int64)
-        r = rvs[where].astype(np.int64)
+        g = good.ravel()[flat_sub]
+        f = fwd.ravel()[flat_sub].astype(np.int64)
+        r = rvs.ravel()[flat_sub].astype(np.int64)
         step = int(np.dot(d, strides))
         fwd_val = data_flat[flat + f * step].astype(float)
         rvs_val = data_flat[flat - r * step].astype(float)
@@ -100,26 +101,56 @@ def _stick(data: np.ndarray, known: np.ndarray, holes: np.ndarray, element: Hole
         weights[i] = np.where(g, 1.0 / real_distance, 0.0)
         # PLUS stores each stick's value in the volume's type (truncation).
         values[i] = np.where(g, np.trunc(weight_rvs * rvs_val + weight_fwd * fwd_val), 0.0)
-    used = np.zeros(flat.size, dtype=np.int64)
-    sum_wv = np.zeros(flat.size)
-    sum_w = np.zeros(flat.size)
-    for _ in range(max(1, int(element.number_of_sticks))):
-        best = weights.max(axis=0)
-        active = (best > 0) & (used < element.number_of_sticks)
-        if not active.any():
-            break
-        for i in range(n_dir):                          # PLUS sums all tied best sticks in list order
-            take = active & (weights[i] == best)
-            sum_wv = np.where(take, sum_wv + values[i] * weights[i], sum_wv)
-            sum_w = np.where(take, sum_w + weights[i], sum_w)
-            used += take
-            weights[i] = np.where(take, 0.0, weights[i])
+    sum_wv, sum_w = _combine_sticks(weights, values, int(element.number_of_sticks))
     ok = np.flatnonzero(sum_w != 0)
     offset = [b.start for b in box]
     coords = tuple(c[ok] + o for c, o in zip(where, offset))
     result[coords] = _truncate(sum_wv[ok] / sum_w[ok], data.dtype)
     success[coords] = True
     return result, success
+
+
+def _combine_sticks(weights: np.ndarray, values: np.ndarray, number_of_sticks: int) -> tuple[np.ndarray, np.ndarray]:
+    """PLUS's stick selection: repeatedly take all sticks of the best remaining score (ties all count)
+    until ``number_of_sticks`` are used; returns the sums of ``value * weight`` and of ``weight``,
+    accumulated in stick order as PLUS does (so the final division rounds the same way)."""
+    n_dir, n = weights.shape
+    best = weights.max(axis=0)
+    ties = (weights == best).sum(axis=0)
+    if number_of_sticks <= 1:
+        # One round: voxels whose best score is unique need no loop over sticks.
+        single = np.flatnonzero((ties == 1) & (best > 0))
+        winner = weights[:, single].argmax(axis=0)
+        sum_wv = np.zeros(n)
+        sum_w = np.zeros(n)
+        sum_wv[single] = 0.0 + values[winner, single] * weights[winner, single]
+        sum_w[single] = 0.0 + weights[winner, single]
+        tied = np.flatnonzero((ties > 1) & (best > 0))
+        if tied.size:
+            tied_wv, tied_w = _combine_sticks_loop(weights[:, tied], values[:, tied], 1)
+            sum_wv[tied], sum_w[tied] = tied_wv, tied_w
+        return sum_wv, sum_w
+    return _combine_sticks_loop(weights, values, number_of_sticks)
+
+
+def _combine_sticks_loop(weights: np.ndarray, values: np.ndarray, number_of_sticks: int):
+    n_dir, n = weights.shape
+    remaining = weights.copy()
+    used = np.zeros(n, dtype=np.int64)
+    sum_wv = np.zeros(n)
+    sum_w = np.zeros(n)
+    for _ in range(max(1, number_of_sticks)):
+        best = remaining.max(axis=0)
+        active = (best > 0) & (used < number_of_sticks)
+        if not active.any():
+            break
+        for i in range(n_dir):                          # PLUS sums all tied best sticks in list order
+            take = active & (remaining[i] == best)
+            sum_wv = np.where(take, sum_wv + values[i] * weights[i], sum_wv)
+            sum_w = np.where(take, sum_w + weights[i], sum_w)
+            used += take
+            remaining[i] = np.where(take, 0.0, remaining[i])
+    return sum_wv, sum_w
 
 
 def _kernel_offsets(size: int):
