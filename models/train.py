@@ -218,11 +218,13 @@ def split_demonstrations(demos: Sequence[Demonstration], validation: int = 1, se
 def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demonstration], out: str | Path,
                  network: NetworkConfig = NetworkConfig(), config: TrainConfig = TrainConfig(),
                  pretrain_demos: Sequence[Demonstration] | None = None, overwrite: bool = False,
-                 show_progress: bool = True, info: dict | None = None) -> TrainResult:
+                 show_progress: bool = True, info: dict | None = None, stop_after: int | None = None
+                 ) -> TrainResult:
     """Trains ``config.method`` on ``train_demos``, validates on ``val_demos``, checkpoints to ``out``.
 
     An existing ``out`` that holds an unfinished training state for the same method and architecture is
-    resumed; a finished checkpoint is refused unless ``overwrite``.
+    resumed; a finished checkpoint is refused unless ``overwrite``.  ``stop_after``: stop once this many
+    steps are done and leave a resumable checkpoint (as an interruption would).
     """
     from tqdm import tqdm
 
@@ -257,7 +259,7 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
             torch.set_rng_state(ts["torch_rng"])
             step, best, history = int(ts["step"]), float(ts["best"]), list(previous.info.get("history", []))
             pretrained, elapsed = int(ts.get("pretrained", 0)), float(ts.get("seconds", 0.0))
-            best_state = previous.model_state
+            best_state = previous.model_state if math.isfinite(best) else None
 
     base_info = {"train_demonstrations": [d.name for d in train_demos],
                  "validation_demonstrations": [d.name for d in val_demos],
@@ -319,6 +321,10 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
     with tqdm(total=config.steps, initial=step, desc=f"train {config.method}", disable=not show_progress,
               unit="step") as bar:
         while step < config.steps:
+            if stop_after is not None and step >= stop_after:
+                elapsed = time.perf_counter() - start
+                checkpoint = write(final=False)
+                return TrainResult(path=out, checkpoint=checkpoint, history=history, seconds=elapsed)
             logs = learner.step(*sampler.batch(config.batch_pairs))
             step += 1
             bar.update(1)

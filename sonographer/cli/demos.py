@@ -1,0 +1,93 @@
+"""``sonographer demos record`` and ``sonographer demos clean``.
+
+Examples::
+
+    sonographer demos record --phantom vessel_seen --count 10 --seed 0 --off-target 9 --out runs/demos/vessel_seen
+    sonographer demos record --phantom vessel_unseen --count 3 --seed 100 --gain-db 48 --out runs/demos/vessel_unseen
+    sonographer demos clean --demos runs/demos/vessel_seen --report clean.json
+"""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    """Adds ``sonographer demos record|clean``."""
+    parser = subparsers.add_parser("demos", help="record and clean expert demonstrations")
+    sub = parser.add_subparsers(dest="demos_command", metavar="ACTION")
+    parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
+    rec = sub.add_parser("record", help="record scripted human-like expert demonstrations as PLUS sequences",
+                         description="A scripted expert searches for the standard plane (approach, sweep, overshoot, "
+                                     "revisit, rotate) and comes to rest near it; frames at 50 Hz with the 6-DoF "
+                                     "probe pose, timestamp and contact force are written as .igs.mha files.")
+    rec.add_argument("--phantom", required=True, help="built-in phantom name (see sonographer.imaging.phantoms)")
+    rec.add_argument("--count", type=int, default=10, help="number of demonstrations (default 10)")
+    rec.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    rec.add_argument("--out", required=True, help="output folder")
+    rec.add_argument("--off-target", type=int, nargs="*", default=[], metavar="K",
+                     help="indices of demonstrations that end off target (a lapse cleaning should reject)")
+    rec.add_argument("--preset", default="", help="B-mode preset (default: vascular for vessels, exvivo for organs)")
+    rec.add_argument("--gain-db", type=float, default=None, help="override the preset's gain, dB (e.g. 48)")
+    rec.add_argument("--rows", type=int, default=256, help="image rows (default 256)")
+    rec.add_argument("--cols", type=int, default=256, help="image columns (default 256)")
+    mode = rec.add_mutually_exclusive_group()
+    mode.add_argument("--kinematic", dest="mode", action="store_const", const="kinematic",
+                      help="render along the commanded trajectory without the robot (default)")
+    mode.add_argument("--station", dest="mode", action="store_const", const="station",
+                      help="drive the simulated iiwa station with the live image synthesizer")
+    rec.set_defaults(mode="kinematic")
+    rec.add_argument("--scenario", default="default", help="station mode: scenario name or YAML (default: default)")
+    rec.add_argument("--report", default=None, help="write the JSON report here")
+    rec.set_defaults(func=run_record)
+    clean = sub.add_parser("clean", help="test demonstrations' final poses (paper eqs. 11-12, leave-one-out)",
+                           description="Leave-one-out Gaussian confidence test of every demonstration's final pose; "
+                                       "prints and reports the rejected ones.")
+    clean.add_argument("--demos", nargs="+", required=True, metavar="DIR", help="demonstration folders or files")
+    clean.add_argument("--significance", type=float, default=0.05, help="significance level (default 0.05)")
+    clean.add_argument("--covariance", choices=["auto", "full", "diagonal"], default="auto")
+    clean.add_argument("--test", choices=["hotelling", "chi2"], default="hotelling")
+    clean.add_argument("--report", default=None, help="write the JSON report here")
+    clean.set_defaults(func=run_clean)
+
+
+def run_record(args) -> int:
+    from sonographer.demos.recording import RecordConfig, record_demonstrations
+    from sonographer.reporting import write_json_report
+
+    config = RecordConfig(phantom=args.phantom, count=args.count, seed=args.seed, off_target=tuple(args.off_target),
+                          preset=args.preset, gain_db=args.gain_db, rows=args.rows, cols=args.cols, mode=args.mode,
+                          scenario=args.scenario)
+    recorder = None
+    if config.mode == "station":
+        from sonographer.demos.station_recording import record_in_station
+
+        recorder = record_in_station
+    paths = record_demonstrations(config, args.out, station_recorder=recorder)
+    for path in paths:
+        print(path)
+    if args.report:
+        write_json_report(args.report, {"out": args.out, "files": [str(p) for p in paths], "mode": config.mode,
+                                        "phantom": config.phantom, "count": config.count, "seed": config.seed})
+    return 0
+
+
+def run_clean(args) -> int:
+    import numpy as np
+
+    from sonographer.demos.cleaning import clean_demonstrations
+    from sonographer.models.datasets import load_demonstrations
+    from sonographer.reporting import check_output_path, write_json_report
+
+    if args.report:
+        check_output_path(args.report, args.demos)
+    demos = load_demonstrations(args.demos)
+    result = clean_demonstrations(np.stack([d.X_RefI[-1] for d in demos]), args.significance, args.covariance,
+                                  args.test)
+    for demo, kept, stat, p in zip(demos, result.kept, result.statistic, result.p_value):
+        print(f"{demo.name:28s} {'kept' if kept else 'REJECTED':9s} statistic {stat:8.2f} p {p:.4f}")
+    print(f"{len(result.rejected)} of {len(demos)} rejected ({result.covariance} covariance, {result.test} test, "
+          f"threshold {result.threshold:.2f} at significance {result.significance})")
+    if args.report:
+        write_json_report(args.report, {"demonstrations": [d.name for d in demos],
+                                        "rejected_names": [demos[k].name for k in result.rejected],
+                                        **result.to_dict()})
+    return 0

@@ -1,0 +1,157 @@
+"""``sonographer reward evaluate`` and the benchmarks ``sonographer bench mine`` / ``sonographer bench reward``.
+
+Examples::
+
+    sonographer reward evaluate --model models/checkpoints/mi_gpsr_vessel.pt --demos runs/demos/vessel_unseen \\
+        --report eval.json --plot eval.png
+    sonographer bench mine --report bench_mine.json
+    sonographer bench reward --model models/checkpoints/mi_gpsr_vessel.pt --report bench_reward.json
+"""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(subparsers) -> None:
+    """Adds ``sonographer reward evaluate``."""
+    parser = subparsers.add_parser("reward", help="evaluate a trained reward network on demonstrations")
+    sub = parser.add_subparsers(dest="reward_command", metavar="ACTION")
+    parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
+    ev = sub.add_parser("evaluate", help="reward curves vs 1 - D, Spearman and last-frame reward per demonstration",
+                        description="Score every demonstration's frames and compare with the reference 1 - D "
+                                    "(D: generalized global distance to the demonstration's end pose).")
+    ev.add_argument("--model", required=True, help="reward checkpoint (.pt)")
+    ev.add_argument("--demos", nargs="+", required=True, metavar="DIR", help="demonstration folders or files")
+    ev.add_argument("--frames", type=int, default=100,
+                    help="evenly spread frames per demonstration to score (0: all; default 100)")
+    ev.add_argument("--own-distance", action="store_true",
+                    help="normalize D on the evaluated demonstrations instead of the checkpoint's training set")
+    ev.add_argument("--report", default=None, help="write the JSON report here")
+    ev.add_argument("--plot", default=None, help="write a Fig. 10-like figure here (.png/.pdf/.svg)")
+    ev.set_defaults(func=run_evaluate)
+
+
+def register_bench(bench_subparsers) -> None:
+    """Adds ``sonographer bench mine`` and ``sonographer bench reward``."""
+    mine = bench_subparsers.add_parser("mine", help="MINE vs the closed-form MI of correlated Gaussians",
+                                       description="MINE estimates of I(X; Y) for d = 1 and 20 and rho in "
+                                                   "{0, 0.5, 0.9} against -(d/2) log(1 - rho^2).")
+    mine.add_argument("--dims", type=int, nargs="+", default=[1, 20])
+    mine.add_argument("--rhos", type=float, nargs="+", default=[0.0, 0.5, 0.9])
+    mine.add_argument("--steps", type=int, default=None, help="training steps per case (default: 3000)")
+    mine.add_argument("--seed", type=int, default=0)
+    mine.add_argument("--report", default=None, help="write the JSON report here")
+    mine.set_defaults(func=run_bench_mine)
+    reward = bench_subparsers.add_parser("reward", help="batched reward scoring time per image",
+                                         description="Time RewardScorer.score on batches of random images.")
+    reward.add_argument("--model", default=None, help="checkpoint (default: the shipped vessel checkpoint)")
+    reward.add_argument("--batch", type=int, default=256, help="images per call (default 256)")
+    reward.add_argument("--repeats", type=int, default=5, help="timed calls (default 5; the median is reported)")
+    reward.add_argument("--report", default=None, help="write the JSON report here")
+    reward.set_defaults(func=run_bench_reward)
+
+
+def _threads() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run_evaluate(args) -> int:
+    _threads()
+    from sonographer.models.datasets import load_demonstrations
+    from sonographer.models.evaluation import evaluate_demonstrations, plot_reward_curves
+    from sonographer.models.ranking import GlobalDistance
+    from sonographer.models.scoring import RewardScorer
+    from sonographer.reporting import check_output_path, write_json_report
+
+    inputs = [args.model, *args.demos]
+    for out in (args.report, args.plot):
+        if out:
+            check_output_path(out, inputs)
+    scorer = RewardScorer.from_checkpoint(args.model)
+    demos = load_demonstrations(args.demos)
+    distance = None
+    if not args.own_distance and scorer.checkpoint.distance:
+        distance = GlobalDistance.from_dict(scorer.checkpoint.distance)
+    evaluation = evaluate_demonstrations(scorer.score, demos, distance, args.frames or None)
+    report = {"model": str(args.model), "method": scorer.method, "demos": [str(d) for d in args.demos],
+              "spearman": evaluation["spearman"], "last_frame_reward": evaluation["last_frame_reward"],
+              "per_phantom": evaluation["per_phantom"], "demonstrations": evaluation["demonstrations"]}
+    print(f"{'demonstration':28s} {'phantom':16s} {'Spearman':>9s} {'last frame':>11s}")
+    for r in evaluation["demonstrations"]:
+        print(f"{r['name']:28s} {r['phantom']:16s} {r['spearman']:9.3f} {r['last_frame_reward']:11.3f}")
+    for phantom, row in evaluation["per_phantom"].items():
+        print(f"{'mean':28s} {phantom:16s} {row['spearman']:9.3f} {row['last_frame_reward']:11.3f}")
+    if args.plot:
+        plot_reward_curves(evaluation, args.plot, title=f"{scorer.method}: {args.model}")
+    if args.report:
+        write_json_report(args.report, report)
+    return 0
+
+
+def run_bench_mine(args) -> int:
+    _threads()
+    from sonographer.models.mine import run_mine_bench
+    from sonographer.reporting import write_json_report
+
+    cases = []
+    for d in args.dims:
+        config = bench_mine_config(d, args.steps)
+        cases += run_mine_bench(dims=(d,), rhos=tuple(args.rhos), config=config, seed=args.seed)
+    print(f"{'d':>3s} {'rho':>5s} {'true MI':>9s} {'MINE':>9s} {'error':>8s} {'steps':>6s} {'s':>6s}")
+    for c in cases:
+        err = c["estimate"] - c["true_mi"]
+        rel = f"{100 * err / c['true_mi']:+.1f}%" if c["true_mi"] > 0 else f"{err:+.4f}"
+        print(f"{c['d']:3d} {c['rho']:5.2f} {c['true_mi']:9.4f} {c['estimate']:9.4f} {rel:>8s} {c['steps']:6d} "
+              f"{c['seconds']:6.1f}")
+    if args.report:
+        write_json_report(args.report, {"cases": cases, "config": {"seed": args.seed}})
+    return 0
+
+
+def bench_mine_config(d: int, steps: int | None = None):
+    """The bench's MINE settings: batch 256 in 1-D; batch 1024 in higher dimensions (less bias at large MI)."""
+    from sonographer.models.mine import MineBenchConfig
+
+    if d <= 2:
+        config = MineBenchConfig(steps=3000, batch=256, hidden=(128, 128))
+    else:
+        config = MineBenchConfig(steps=3000, batch=1024, hidden=(128, 128))
+    if steps is not None:
+        config.steps = int(steps)
+    return config
+
+
+def run_bench_reward(args) -> int:
+    _threads()
+    import time
+
+    import numpy as np
+
+    from sonographer.models.scoring import RewardScorer, default_checkpoint
+    from sonographer.reporting import write_json_report
+
+    path = args.model or default_checkpoint("vessel")
+    scorer = RewardScorer.from_checkpoint(path, batch_size=args.batch)
+    rows, cols = scorer.image_shape
+    images = np.random.default_rng(0).integers(0, 256, (args.batch, rows, cols), dtype=np.uint8)
+    scorer.score(images[:8])  # warm-up
+    times = []
+    for _ in range(max(1, args.repeats)):
+        start = time.perf_counter()
+        scorer.score(images)
+        times.append(time.perf_counter() - start)
+    per_image_ms = 1000.0 * float(np.median(times)) / args.batch
+    import torch
+
+    report = {"model": str(path), "method": scorer.method, "image_shape": [rows, cols],
+              "network_input": list(scorer.checkpoint.network.image_size), "batch": args.batch,
+              "per_image_ms": per_image_ms, "batch_seconds": times, "device": str(scorer.device),
+              "torch_threads": torch.get_num_threads()}
+    print(f"{scorer.method} {rows}x{cols} -> {scorer.checkpoint.network.image_size}: {per_image_ms:.3f} ms per image "
+          f"(batch {args.batch}, median of {len(times)}, {scorer.device})", file=sys.stdout)
+    if args.report:
+        write_json_report(args.report, report)
+    return 0

@@ -1,0 +1,147 @@
+"""``sonographer train``: learn a reward network (PTR, GPSR, MI-GPSR) from demonstrations.
+
+Examples::
+
+    sonographer train --method mi-gpsr --demos runs/demos/vessel_seen --out runs/mi_gpsr_vessel.pt
+    sonographer train --method gpsr --demos runs/demos/vessel_seen --pretrain-demos runs/demos/*_seen \\
+        --out runs/gpsr_vessel.pt --report train.json
+
+The demonstrations are cleaned first (final-pose test per phantom, eqs. 11-12; rejections are printed and
+reported), optionally ``--select N`` of them are drawn per phantom (the paper uses 6 of 10), and
+``--validation`` of them per phantom are held out for validation (or ``--val-demos`` names them).
+An interrupted run resumes from ``--out``.
+"""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    """Adds ``sonographer train``."""
+    p = subparsers.add_parser("train", help="train a reward network from demonstrations",
+                              description="Train PTR, GPSR or MI-GPSR on demonstration folders; seeded, validated "
+                                          "on held-out demonstrations, resumable, atomic checkpoints.")
+    p.add_argument("--method", choices=["ptr", "gpsr", "mi-gpsr"], default="mi-gpsr")
+    p.add_argument("--demos", nargs="+", required=True, metavar="DIR", help="demonstration folders or files")
+    p.add_argument("--val-demos", nargs="+", default=None, metavar="DIR",
+                   help="validation demonstrations (default: hold out --validation per phantom from --demos)")
+    p.add_argument("--validation", type=int, default=1, help="held-out demonstrations per phantom (default 1)")
+    p.add_argument("--select", type=int, default=0,
+                   help="use N randomly chosen (seeded) clean demonstrations per phantom (0: all; paper: 6)")
+    p.add_argument("--out", required=True, help="checkpoint to write (resumed when it holds an unfinished run)")
+    p.add_argument("--pretrain-demos", nargs="+", default=None, metavar="DIR",
+                   help="GPSR: demonstrations whose images pre-train the VAE (default: the training ones)")
+    p.add_argument("--steps", type=int, default=None, help="optimizer steps (default 2500)")
+    p.add_argument("--pretrain-steps", type=int, default=None, help="GPSR VAE pre-training steps (default 1500)")
+    p.add_argument("--batch-pairs", type=int, default=None, help="image pairs per step (default 16)")
+    p.add_argument("--lr", type=float, default=None, help="learning rate (default 5e-4)")
+    p.add_argument("--image-size", type=int, nargs=2, default=None, metavar=("H", "W"),
+                   help="network input size, pixels (default 64 64)")
+    p.add_argument("--channels", type=int, nargs="+", default=None, help="encoder widths (default 16 32 64 64)")
+    p.add_argument("--latent", type=int, default=None, help="latent size (default 32)")
+    p.add_argument("--pool-rows", action="store_true", help="depth-invariant task encoder (max over rows)")
+    p.add_argument("--normalization", choices=["unit", "standardize"], default=None,
+                   help="image normalization (default unit)")
+    p.add_argument("--no-augment", action="store_true", help="train without augmentation")
+    p.add_argument("--no-clean", action="store_true", help="skip the final-pose cleaning")
+    p.add_argument("--significance", type=float, default=0.05, help="cleaning significance level (default 0.05)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="auto")
+    p.add_argument("--overwrite", action="store_true", help="replace a finished checkpoint at --out")
+    p.add_argument("--report", default=None, help="write the JSON report here")
+    p.set_defaults(func=run_train)
+
+
+def clean_by_phantom(demos, significance: float):
+    """Cleans each phantom's demonstrations separately; returns (kept demos, report rows)."""
+    import numpy as np
+
+    from sonographer.demos.cleaning import clean_demonstrations
+
+    kept, rows = [], []
+    for phantom in sorted({d.phantom for d in demos}):
+        group = [d for d in demos if d.phantom == phantom]
+        if len(group) < 3:
+            kept += group
+            rows.append({"phantom": phantom, "tested": False, "reason": "fewer than 3 demonstrations"})
+            continue
+        result = clean_demonstrations(np.stack([d.X_RefI[-1] for d in group]), significance)
+        kept += [d for d, k in zip(group, result.kept) if k]
+        rows.append({"phantom": phantom, "tested": True, "rejected": [group[k].name for k in result.rejected],
+                     **result.to_dict()})
+    return kept, rows
+
+
+def run_train(args) -> int:
+    import torch
+
+    torch.set_num_threads(1)
+    import numpy as np
+
+    from sonographer.models.datasets import load_demonstrations
+    from sonographer.models.networks import NetworkConfig
+    from sonographer.models.train import TrainConfig, split_demonstrations, train_reward
+    from sonographer.reporting import check_output_path, write_json_report
+
+    inputs = [*args.demos, *(args.val_demos or []), *(args.pretrain_demos or [])]
+    check_output_path(args.out, inputs)
+    if args.report:
+        check_output_path(args.report, inputs + [args.out])
+    network_kwargs = {}
+    if args.image_size:
+        network_kwargs["image_size"] = tuple(args.image_size)
+    if args.channels:
+        network_kwargs["channels"] = tuple(args.channels)
+    if args.latent:
+        network_kwargs["latent_dim"] = args.latent
+    if args.pool_rows:
+        network_kwargs["pool_rows"] = True
+    if args.normalization:
+        network_kwargs["normalization"] = args.normalization
+    network = NetworkConfig(**network_kwargs)
+    train_kwargs = {"method": args.method, "seed": args.seed, "device": args.device, "augment": not args.no_augment}
+    for name in ("steps", "pretrain_steps", "batch_pairs", "lr"):
+        if getattr(args, name) is not None:
+            train_kwargs[name] = getattr(args, name)
+    config = TrainConfig(**train_kwargs)
+
+    demos = load_demonstrations(args.demos)
+    cleaning = []
+    if not args.no_clean:
+        demos, cleaning = clean_by_phantom(demos, args.significance)
+        for row in cleaning:
+            if row.get("rejected"):
+                print(f"cleaning {row['phantom']}: rejected {', '.join(row['rejected'])}")
+    rng = np.random.default_rng(args.seed)
+    train, val = [], []
+    for phantom in sorted({d.phantom for d in demos}):
+        group = [d for d in demos if d.phantom == phantom]
+        if args.select:
+            if args.select > len(group):
+                from sonographer.errors import DataError
+
+                raise DataError(f"--select {args.select} but only {len(group)} clean demonstrations of {phantom}")
+            group = [group[i] for i in sorted(rng.choice(len(group), args.select, replace=False))]
+        if args.val_demos is None:
+            t, v = split_demonstrations(group, min(args.validation, len(group) - 1), seed=args.seed)
+            train += t
+            val += v
+        else:
+            train += group
+    if args.val_demos is not None:
+        val = load_demonstrations(args.val_demos)
+    pretrain = load_demonstrations(args.pretrain_demos) if args.pretrain_demos else None
+    print(f"training {config.method} on {len(train)} demonstrations ({', '.join(d.name for d in train)}); "
+          f"validation on {', '.join(d.name for d in val) or 'none'}")
+    result = train_reward(train, val, args.out, network, config, pretrain_demos=pretrain, overwrite=args.overwrite,
+                          info={"cleaning": cleaning})
+    best = result.checkpoint.info.get("best_validation_spearman")
+    print(f"wrote {result.path} after {result.checkpoint.info['steps_done']} steps in {result.seconds:.0f} s"
+          + (f"; best validation Spearman {best:.3f}" if best is not None else ""))
+    if args.report:
+        write_json_report(args.report, {"out": str(result.path), "method": config.method,
+                                        "network": network.to_dict(), "train": config.to_dict(),
+                                        "train_demonstrations": [d.name for d in train],
+                                        "validation_demonstrations": [d.name for d in val],
+                                        "cleaning": cleaning, "history": result.history, "seconds": result.seconds,
+                                        "best_validation_spearman": best})
+    return 0
