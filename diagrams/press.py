@@ -191,10 +191,10 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
     simulator.set_monitor(monitor)
     if realtime:
         simulator.set_target_realtime_rate(1.0)
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     simulator.Initialize()
     simulator.AdvanceTo(end)
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     end = context.get_time()
     if bar is not None:
         bar.close()
@@ -212,6 +212,9 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
                          f_des=data(log_fdes)[0], stopped=data(log_stop)[0], phase=data(log_phase)[0],
                          q=state[:7].T, plan=plan)
     result.report = press_metrics(result, options, scenario, sim_time_s=end, wall_time_s=wall)
+    # CPU time of this process: on a shared, loaded machine a fairer speed figure than wall time
+    result.report["cpu_time_s"] = cpu
+    result.report["cpu_real_time_factor"] = end / cpu if cpu > 0 else None
     result.extra["diagram"] = diagram
     result.extra["simulator"] = simulator
     result.extra["station"] = station

@@ -75,9 +75,12 @@ def damping_from_inertia(Lambda: np.ndarray, K_diag: np.ndarray, zeta: float) ->
         zeta: damping ratio (1 = critical).
     For a diagonal Lambda this is ``2 zeta sqrt(Lambda_ii K_ii)``, i.e. critical damping per axis.
     """
-    S = _sym_sqrt(Lambda)
-    k = np.sqrt(K_diag)
-    return zeta * (S * k[None, :] + k[:, None] * S)
+    return damping_from_inertia_sqrt(_sym_sqrt(Lambda), np.sqrt(K_diag), zeta)
+
+
+def damping_from_inertia_sqrt(Lambda_sqrt: np.ndarray, K_sqrt: np.ndarray, zeta: float) -> np.ndarray:
+    """:func:`damping_from_inertia` from ``Lambda^1/2`` (6, 6) and ``K^1/2`` (6,) directly."""
+    return zeta * (Lambda_sqrt * K_sqrt[None, :] + K_sqrt[:, None] * Lambda_sqrt)
 
 
 @dataclass
@@ -183,6 +186,7 @@ class HybridForceImpedanceController(LeafSystem):
                                   for i in control_plant.GetJointActuatorIndices()])
         c = self._config
         self._K_diag = np.array([c.rotational_stiffness] * 3 + [c.translational_stiffness] * 3)
+        self._K_sqrt = np.sqrt(self._K_diag)
         self._margin = np.radians(c.joint_limit_margin_deg)
         self._q_low_inner = self._q_lower + self._margin
         self._q_high_inner = self._q_upper - self._margin
@@ -240,8 +244,9 @@ class HybridForceImpedanceController(LeafSystem):
         x = self.get_input_port(0).Eval(context)
         q, v = x[:nq], x[nq:]
         wrench = self.get_input_port(3).Eval(context)
-        stopped = context.get_discrete_state(self._stop_index).GetAtIndex(0) > 0.5
-        status = context.get_discrete_state(self._status_index).value()
+        discrete = context.get_discrete_state()
+        stopped = discrete.get_vector(self._stop_index).GetAtIndex(0) > 0.5
+        status = discrete.get_vector(self._status_index).value()
         mem = ControllerState(contacted=status[STATUS_CONTACTED] > 0.5, force_ref_N=status[STATUS_FORCE_REF],
                               integral_Ns=status[STATUS_INTEGRAL], stopped=stopped,
                               trip_time_s=status[STATUS_TRIP_TIME], trip_force_N=status[STATUS_TRIP_FORCE])
@@ -273,14 +278,17 @@ class HybridForceImpedanceController(LeafSystem):
             e = np.empty(6)
             e[:3] = rotation_error(R_des, R)
             e[3:] = X_des.translation() - X_WI.translation()
-            prev = context.get_discrete_state(self._prev_index).value()
+            prev = discrete.get_vector(self._prev_index).value()
             V_des = np.empty(6)
             V_des[:3] = rotation_error(R_des, prev[3:].reshape(3, 3, order="F")) / self._period
             V_des[3:] = (X_des.translation() - prev[:3]) / self._period
             V = J @ v - V_des
-            Minv_JT = np.linalg.solve(M, J.T)
-            Lambda = np.linalg.inv(J @ Minv_JT + self._eye6_eps)
-            D = damping_from_inertia(Lambda, self._K_diag, c.damping_ratio)
+            Minv_JT = np.linalg.inv(M) @ J.T
+            # one eigendecomposition of Lambda^-1 gives both Lambda and Lambda^1/2
+            w, U = np.linalg.eigh(J @ Minv_JT + self._eye6_eps)
+            Lambda = (U / w) @ U.T
+            Lambda_sqrt = (U / np.sqrt(w)) @ U.T
+            D = damping_from_inertia_sqrt(Lambda_sqrt, self._K_sqrt, c.damping_ratio)
             n = R_des[:, 2]
             f_meas = -float(n @ wrench[3:])
             F = hybrid_wrench(e, V, D, self._K_diag, n, f_des > 0.0, mem, f_meas, f_des, c, self._period)

@@ -158,10 +158,11 @@ def run_bench_command(args) -> int:
     _check_report_path(args.report, scenario_path)
     from tqdm import tqdm
 
-    rtfs, walls, sims = [], [], []
+    rtfs, cpu_rtfs, walls, sims = [], [], [], []
     for _ in tqdm(range(args.runs), desc="bench station", unit="run", file=sys.stderr):
         result = RunPress(scenario, PressOptions(force_N=5.0, duration_s=args.duration))
         rtfs.append(result.report["real_time_factor"])
+        cpu_rtfs.append(result.report["cpu_real_time_factor"])
         walls.append(result.report["wall_time_s"])
         sims.append(result.report["sim_time_s"])
     try:
@@ -171,9 +172,11 @@ def run_bench_command(args) -> int:
     report = {"benchmark": "station", "scenario": str(scenario_path), "runs": args.runs,
               "time_step_s": scenario.plant.time_step, "sim_time_s": sims[0],
               "real_time_factor": statistics.median(rtfs), "real_time_factors": rtfs,
+              "cpu_real_time_factor": statistics.median(cpu_rtfs), "cpu_real_time_factors": cpu_rtfs,
               "wall_time_s": walls, "load_average_1min": load, "cpu_count": os.cpu_count()}
     print(f"bench station: real_time_factor={report['real_time_factor']:.2f} (median of {args.runs}; "
-          f"runs {', '.join(f'{r:.2f}' for r in rtfs)}; load {load})")
+          f"runs {', '.join(f'{r:.2f}' for r in rtfs)}; CPU-time factor {report['cpu_real_time_factor']:.2f}; "
+          f"load {load})")
     if args.report:
         from sonographer.reporting import write_json_report
 
