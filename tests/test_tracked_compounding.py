@@ -165,3 +165,23 @@ def test_bad_compounding_config_is_refused():
         CompoundingConfig(interpolation="cubic")
     with pytest.raises(ConfigError, match="spacing"):
         CompoundingConfig(spacing_m=(0.0, 1.0, 1.0))
+
+
+def test_pixel_rejection_threshold_skips_dark_pixels():
+    frames = np.array([[[10, 200, 30, 180]]], dtype=np.uint8)
+    seq = plane_sequence(frames, [0.0])
+    config = CompoundingConfig(spacing_m=(0.5 * MM,) * 3, interpolation="nearest", compounding="maximum",
+                               pixel_rejection_threshold=50)
+    vol = compound(seq, config)
+    assert vol.data[0, 0].tolist() == [0, 200, 0, 180]
+    assert vol.covered[0, 0].tolist() == [False, True, False, True]
+
+
+def test_latest_linear_takes_the_last_frame_where_planes_coincide():
+    frames = np.stack([np.full((6, 8), 40, np.uint8), np.full((6, 8), 90, np.uint8)])
+    seq = plane_sequence(frames, [0.1 * MM, 0.1 * MM], pixel_m=0.21 * MM)
+    vol = compound(seq, CompoundingConfig(spacing_m=(0.5 * MM,) * 3, interpolation="linear", compounding="latest"))
+    assert vol.covered.any() and set(np.unique(vol.data[vol.covered])) == {90}
+    swapped = compound(seq.subset([1, 0]), CompoundingConfig(spacing_m=(0.5 * MM,) * 3, interpolation="linear",
+                                                             compounding="latest"))
+    assert set(np.unique(swapped.data[swapped.covered])) == {40}

@@ -63,6 +63,8 @@ class CompoundingConfig:
         output_origin_m / output_size: an explicit grid (origin (3,) metres, size (nx, ny, nz)) instead
             of the automatic one [OutputOrigin, OutputExtent].
         skip_interval: use every n-th frame [SkipInterval].
+        pixel_rejection_threshold: pixels darker than this grey level are not pasted, or None
+            [PixelRejectionThreshold].
     """
 
     spacing_m: tuple[float, float, float] = (5e-4, 5e-4, 5e-4)
@@ -74,6 +76,7 @@ class CompoundingConfig:
     output_origin_m: tuple[float, float, float] | None = None
     output_size: tuple[int, int, int] | None = None
     skip_interval: int = 1
+    pixel_rejection_threshold: float | None = None
 
     def __post_init__(self) -> None:
         spacing = np.asarray(self.spacing_m, dtype=float)
@@ -98,6 +101,7 @@ class CompoundingConfig:
             "clip_origin_px": None if self.clip_origin_px is None else list(self.clip_origin_px),
             "clip_size_px": None if self.clip_size_px is None else list(self.clip_size_px),
             "hole_filling": [e.__dict__ for e in self.hole_filling], "skip_interval": self.skip_interval,
+            "pixel_rejection_threshold": self.pixel_rejection_threshold,
         }
 
 
@@ -129,7 +133,8 @@ def config_from_plus(device_set: PlusDeviceSet | str, **overrides: Any) -> Compo
         clip_size_px=tuple(int(v) for v in size) if clip else None,
         hole_filling=tuple(settings.hole_filling) if settings.fill_holes else (),
         output_origin_m=None if grid_origin is None else tuple(float(v) / 1000.0 for v in grid_origin),
-        output_size=grid_size, skip_interval=settings.skip_interval)
+        output_size=grid_size, skip_interval=settings.skip_interval,
+        pixel_rejection_threshold=settings.pixel_rejection_threshold)
     return replace(config, **overrides) if overrides else config
 
 
@@ -317,6 +322,11 @@ def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: ra
         else:
             ok = np.all((P >= 0) & (P <= upper), axis=0)
         keep = np.flatnonzero(ok)
+        P = P[:, keep]
+        values = values[keep]
+    if config.pixel_rejection_threshold is not None:
+        # PLUS skips pixels darker than the threshold (they neither add nor mark voxels).
+        keep = np.flatnonzero(values >= config.pixel_rejection_threshold)
         P = P[:, keep]
         values = values[keep]
     state.stats["pixels_inside"] += int(values.size)

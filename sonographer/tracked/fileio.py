@@ -84,7 +84,10 @@ def file_kind(path: str | os.PathLike) -> str:
 
 def _read_bytes(path: Path) -> bytes:
     try:
-        return path.read_bytes()
+        data = path.read_bytes()
+        if not data:
+            raise DataError(f"{path}: file is empty")
+        return data
     except FileNotFoundError:
         raise DataError(f"{path}: file not found") from None
     except IsADirectoryError:

@@ -64,6 +64,7 @@ class VolumeReconstructionSettings:
         output_origin_mm / output_extent: an explicit grid instead of the automatic one, or None.
         image_frame / reference_frame: coordinate frame names (default ``Image``, ``Reference``).
         skip_interval: use every n-th frame.
+        pixel_rejection_threshold: pixels darker than this are not pasted, or None.
     """
 
     output_spacing_mm: np.ndarray
@@ -78,6 +79,7 @@ class VolumeReconstructionSettings:
     image_frame: str = "Image"
     reference_frame: str = "Reference"
     skip_interval: int = 1
+    pixel_rejection_threshold: float | None = None
 
 
 @dataclass
@@ -204,6 +206,7 @@ def read_plus_config(path: str | Path) -> PlusDeviceSet:
             raise ConfigError(f"{path}: FanAnglesDeg (curvilinear fan clipping) is not supported; "
                               "sonographer compounds linear-probe images (use ClipRectangle)")
         skip = recon_element.get("SkipInterval")
+        rejection = _numbers(path, recon_element, "PixelRejectionThreshold", 1)
         reconstruction = VolumeReconstructionSettings(
             output_spacing_mm=spacing,
             clip_rectangle_origin_px=_numbers(path, recon_element, "ClipRectangleOrigin", 2, int),
@@ -217,5 +220,6 @@ def read_plus_config(path: str | Path) -> PlusDeviceSet:
             image_frame=recon_element.get("ImageCoordinateFrame") or "Image",
             reference_frame=recon_element.get("ReferenceCoordinateFrame") or "Reference",
             skip_interval=max(1, int(skip)) if skip and skip.strip().lstrip("-").isdigit() else 1,
+            pixel_rejection_threshold=None if rejection is None else float(rejection[0]),
         )
     return PlusDeviceSet(path=path, transforms=transforms, reconstruction=reconstruction)
