@@ -145,3 +145,14 @@ def test_subset_keeps_everything_aligned():
     np.testing.assert_array_equal(part.frames, seq.frames[[1, 4]])
     np.testing.assert_array_equal(part.X_RefProbe, seq.X_RefProbe[[1, 4]])
     np.testing.assert_array_equal(part.contact_force_N, seq.contact_force_N[[1, 4]])
+
+
+@pytest.mark.parametrize("suffix, sizes", [(".igs.nrrd", (32, 24, 3)), (".seq.nrrd", (32, 24, 1, 3))])
+def test_nrrd_sequences_are_standard_nrrd(tmp_path, suffix, sizes):
+    nrrd = pytest.importorskip("nrrd")
+    seq = simulated_sequence(n=3)
+    data, header = nrrd.read(str(write_sequence(seq, tmp_path / f"sweep{suffix}")))
+    assert data.shape == sizes
+    assert header["kinds"][-1] == "list"
+    np.testing.assert_array_equal(np.moveaxis(data.reshape(32, 24, 3), [0, 1, 2], [2, 1, 0]), seq.frames)
+    assert header["Seq_Frame0002_ImageToReferenceTransformStatus"] == "OK"
