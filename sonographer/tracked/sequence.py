@@ -412,7 +412,7 @@ def read_sequence(path: str | os.PathLike, config: str | os.PathLike | PlusDevic
         "skipped_count": len(skipped), "image_orientation": orientation,
         "transform_chain": " * ".join(f"{'inv(' if inv else ''}{a}To{b}{')' if inv else ''}"
                                       for a, b, inv in reversed(chain)),
-        "image_frame": image_frame, "reference_frame": reference_frame,
+        "plus_image_frame": image_frame, "plus_reference_frame": reference_frame,
         "frame_indices_in_file": [int(k) for k in idx],
     })
     return TrackedSequence(frames=np.ascontiguousarray(array[idx]), X_RefImage=X_RefImage,
@@ -428,7 +428,7 @@ def _matrix_text(M: np.ndarray) -> str:
 def _metadata_json(metadata: dict[str, Any]) -> str:
     keep = {k: v for k, v in metadata.items() if k not in (
         "source", "frames_in_file", "skipped_frames", "skipped_count", "image_orientation",
-        "transform_chain", "frame_indices_in_file", "image_frame", "reference_frame")}
+        "transform_chain", "frame_indices_in_file", "plus_image_frame", "plus_reference_frame")}
     return json.dumps(keep, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o),
                       separators=(",", ":"))
 
