@@ -9,7 +9,7 @@ import pytest
 from sonographer.errors import DataError
 from sonographer.geometry import PROBE_WIDTH_M, ImageGeometry
 from sonographer.planning.coarse import (CoarsePlannerConfig, check_image_shape, coarse_plan_volume,
-                                         line_inside_mask, make_pose_grid, plan_coarse, slice_geometry,
+                                         footprint_inside_mask, make_pose_grid, plan_coarse, slice_geometry,
                                          smooth_reward_field)
 from sonographer.planning.metrics import vessel_errors
 from sonographer.tracked.volume import ProjectionMask, Volume
@@ -23,12 +23,12 @@ def _rect_mask(x_len, y_len, spacing=0.001):
 
 def test_probe_line_validity_matches_geometry():
     mask = _rect_mask(0.100, 0.030)  # 100 mm along x, 30 mm along y
-    assert line_inside_mask(mask, 0.0, 0.0, 0.0)  # long axis along x fits
-    assert not line_inside_mask(mask, 0.0, 0.0, math.pi / 2)  # 37.5 mm across a 30 mm strip does not
+    assert footprint_inside_mask(mask, 0.0, 0.0, 0.0)  # long axis along x fits
+    assert not footprint_inside_mask(mask, 0.0, 0.0, math.pi / 2)  # 37.5 mm across a 30 mm strip does not
     # Along x the centre may move until the line end reaches the edge.
     half = 0.050 - PROBE_WIDTH_M / 2
-    assert line_inside_mask(mask, half - 0.0006, 0.0, 0.0)
-    assert not line_inside_mask(mask, half + 0.0015, 0.0, 0.0)
+    assert footprint_inside_mask(mask, half - 0.0006, 0.0, 0.0)
+    assert not footprint_inside_mask(mask, half + 0.0015, 0.0, 0.0)
     grid = make_pose_grid(mask, CoarsePlannerConfig(), surface_z_m=0.0)
     assert grid.shape[2:] == (36, 13)  # R_z 0..175, R_x -30..30
     irz90 = int(np.argmin(np.abs(grid.rzs - math.pi / 2)))
@@ -123,23 +123,6 @@ def _vessel_volume():
     return Volume(data=data, origin_m=origin, spacing_m=np.full(3, spacing)), p_C, d
 
 
-def _trilinear_slicer(volume, poses, geometry):
-    from scipy.ndimage import map_coordinates
-    pts = geometry.pixel_centers_in(poses)
-    idx = volume.point_to_index(pts)
-    coords = np.stack([idx[..., 2], idx[..., 1], idx[..., 0]]).reshape(3, -1)
-    out = map_coordinates(volume.data.astype(np.float32), coords, order=1, mode="constant", cval=0.0)
-    return out.reshape(pts.shape[:-1])
-
-
-def _slicer():
-    try:
-        from sonographer.imaging.slicing import slice_volume
-        return slice_volume
-    except ImportError:  # the imaging area's slicer not there yet: an equivalent trilinear slicer
-        return _trilinear_slicer
-
-
 def test_plans_on_real_slices_of_vessel_volume():
     volume, p_C, d = _vessel_volume()
     geometry = slice_geometry((32, 32), depth_m=0.040)
@@ -152,7 +135,7 @@ def test_plans_on_real_slices_of_vessel_volume():
     # Unsmoothed, so the known optimum is exact: the grid holds rz = 30 deg and a point 0.1 mm off the line.
     config = CoarsePlannerConfig(xy_step_mm=3.0, rz_step_deg=10.0, rx_min_deg=0.0, rx_max_deg=0.0,
                                  window=[1, 1, 1, 1])
-    result = coarse_plan_volume(volume, score, geometry, config, slicer=_slicer())
+    result = coarse_plan_volume(volume, score, geometry, config)
     assert result.vector[2] == pytest.approx(volume.origin_m[2] + (volume.data.shape[0] - 0.5) * 0.0007)
     e = vessel_errors(result.pose, p_C, d)
     assert e.position_m < 0.0005
@@ -177,3 +160,18 @@ def test_reward_model_for_another_image_size_raises():
     check_image_shape((64, 64), 64, 64)
     with pytest.raises(DataError, match="expects 64x64 images but the live images are 128x128"):
         check_image_shape((64, 64), 128, 128)
+
+
+def test_tilted_plane_must_stay_over_the_mask():
+    # Strip 100 mm (x) by 40 mm (y); probe along x at y = +15 mm, 5 mm from the +y edge.
+    mask = _rect_mask(0.100, 0.040)
+    config = CoarsePlannerConfig(xy_step_mm=5.0, rz_max_deg=10.0, rz_step_deg=10.0, rx_min_deg=-20.0,
+                                 rx_max_deg=20.0, rx_step_deg=20.0)
+    grid = make_pose_grid(mask, config, surface_z_m=0.0, depth_m=0.05)
+    ix, iy = int(np.argmin(np.abs(grid.xs))), int(np.argmin(np.abs(grid.ys - 0.015)))
+    # rx = +20 deg tilts the deep edge toward +y (50 mm * sin 20 deg = 17 mm: off the strip); -20 deg stays.
+    np.testing.assert_allclose(np.degrees(grid.rxs), [-20, 0, 20])
+    assert list(grid.valid[ix, iy, 0]) == [True, True, False]
+    paper_rule = make_pose_grid(mask, CoarsePlannerConfig(**{**config.__dict__, "full_image": False}), 0.0,
+                                depth_m=0.05)
+    assert list(paper_rule.valid[ix, iy, 0]) == [True, True, True]

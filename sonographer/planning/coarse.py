@@ -108,35 +108,33 @@ def _axis(lo: float, hi: float, step: float, include_hi: bool) -> np.ndarray:
     return values
 
 
-def probe_line_points(x: np.ndarray, y: np.ndarray, rz: np.ndarray, width_m: float = PROBE_WIDTH_M,
-                      n_samples: int = 16) -> np.ndarray:
-    """Points (..., n_samples, 2) along the footprint line of probes at (x, y) with long axis at angle rz.
+def footprint_inside_mask(mask: ProjectionMask, x: np.ndarray, y: np.ndarray, rz: np.ndarray,
+                          width_m: float = PROBE_WIDTH_M, chunk: int = 4096,
+                          samples: int | None = None) -> np.ndarray:
+    """True where the probe line of length ``width_m`` at (x, y) (m) with long axis at angle ``rz`` (rad,
+    ``rx = ry = 0``; tilting about the long axis does not move the line) lies fully in ``mask``.
 
-    The long axis of a pose vector with ``rx = ry = 0`` is ``(cos rz, sin rz)`` in the x-y plane; tilting
-    about the long axis (``rx``) does not move the footprint line.
+    Shapes of x, y, rz broadcast; returns that shape.  Uses the imaging area's
+    :func:`~sonographer.imaging.slicing.probe_line_inside_mask` in chunks.
     """
-    s = np.linspace(-width_m / 2, width_m / 2, n_samples)
+    from sonographer.imaging.slicing import probe_line_inside_mask
+
     x, y, rz = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float), np.asarray(rz, float))
-    px = x[..., None] + np.cos(rz)[..., None] * s
-    py = y[..., None] + np.sin(rz)[..., None] * s
-    return np.stack([px, py], axis=-1)
-
-
-def line_inside_mask(mask: ProjectionMask, x: np.ndarray, y: np.ndarray, rz: np.ndarray,
-                     width_m: float = PROBE_WIDTH_M) -> np.ndarray:
-    """True where the probe line of length ``width_m`` centred at (x, y) at angle rz lies fully in ``mask``.
-
-    Samples the line at half the mask's cell size (so no cell along it is skipped) and looks each sample
-    up with :meth:`ProjectionMask.contains`.  Shapes of x, y, rz broadcast; returns that shape.
-    """
-    n_samples = max(2, int(np.ceil(width_m / (0.5 * float(np.min(mask.spacing_m))))) + 1)
-    pts = probe_line_points(x, y, rz, width_m, n_samples)
-    return mask.contains(pts).all(axis=-1)
+    vectors = np.zeros((x.size, 6))
+    vectors[:, 0], vectors[:, 1], vectors[:, 5] = x.ravel(), y.ravel(), rz.ravel()
+    out = np.zeros(x.size, bool)
+    for start in range(0, x.size, chunk):
+        out[start:start + chunk] = probe_line_inside_mask(mask, poses_from_vectors(vectors[start:start + chunk]),
+                                                          width_m, samples)
+    return out.reshape(x.shape)
 
 
 def make_pose_grid(mask: ProjectionMask, config: CoarsePlannerConfig, surface_z_m: float,
-                   width_m: float = PROBE_WIDTH_M) -> PoseGrid:
+                   width_m: float = PROBE_WIDTH_M, depth_m: float = 0.0) -> PoseGrid:
     """Builds the candidate grid over the bounding box of ``mask`` and marks the valid cells.
+
+    A cell is valid when its probe line lies fully inside ``mask`` (the paper's rule) and, with
+    ``config.full_image`` and ``depth_m > 0``, also the image's deep edge (``depth_m`` along z_I).
 
     Raises:
         DataError: when the mask is empty or no probe line fits inside it.
@@ -158,11 +156,21 @@ def make_pose_grid(mask: ProjectionMask, config: CoarsePlannerConfig, surface_z_
     rzs = np.deg2rad(_axis(config.rz_min_deg, config.rz_max_deg, config.rz_step_deg, False))
     rxs = np.deg2rad(_axis(config.rx_min_deg, config.rx_max_deg, config.rx_step_deg, True))
     X, Y, RZ = np.meshgrid(xs, ys, rzs, indexing="ij")
-    inside = line_inside_mask(mask, X, Y, RZ, width_m)
+    inside = footprint_inside_mask(mask, X, Y, RZ, width_m)
     if not inside.any():
         raise DataError(f"no virtual probe line of {width_m * 1e3:.1f} mm fits inside the volume's mask M_v "
                         f"({m.sum()} cells); sweep a larger region")
     valid = np.repeat(inside[..., None], len(rxs), axis=-1)
+    if config.full_image and depth_m > 0:
+        # A plane tilted by rx about the long axis reaches its deep edge d sin(rx) sideways (along y_I's
+        # horizontal direction (-sin rz, cos rz)); that edge must lie over the sweep's footprint too.
+        idx = np.argwhere(valid & (np.abs(rxs) > 1e-12)[None, None, None, :])
+        if len(idx):
+            shift = depth_m * np.sin(rxs[idx[:, 3]])
+            rz_k = rzs[idx[:, 2]]
+            deep = footprint_inside_mask(mask, xs[idx[:, 0]] - shift * np.sin(rz_k),
+                                         ys[idx[:, 1]] + shift * np.cos(rz_k), rz_k, width_m, samples=17)
+            valid[tuple(idx[~deep].T)] = False
     return PoseGrid(xs=xs, ys=ys, rzs=rzs, rxs=rxs, surface_z_m=float(surface_z_m), valid=valid)
 
 
@@ -360,7 +368,7 @@ def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray]
             raise DataError("the volume has no covered voxel; nothing to plan on")
         surface_z_m = float(volume.origin_m[2] + (zs.max() + 0.5) * volume.spacing_m[2])
     t0 = time.perf_counter()
-    grid = make_pose_grid(volume.projection_mask(), config, surface_z_m, geometry.width_m)
+    grid = make_pose_grid(volume.projection_mask(), config, surface_z_m, geometry.width_m, geometry.depth_m)
     t_grid = time.perf_counter() - t0
     reward_fn = VolumeSliceReward(volume, geometry, score, slicer)
     result = plan_coarse(grid, reward_fn, config, progress=progress)

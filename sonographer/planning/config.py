@@ -71,6 +71,9 @@ class CoarsePlannerConfig:
         wrap_rz: continue the window across R_z = 0/180 with R_x mirrored (see planning/coarse.py).
         batch_size: images sliced and scored per batch.
         margin_mm: keep poses whose probe line lies inside M_v shrunk by this much (0 = paper's rule).
+        full_image: also require the tilted image's deep edge to lie over M_v (the paper checks the
+            probe line only; a plane tilted by R_x leaves the sweep's slab at depth and would be scored
+            on empty voxels).
     """
 
     xy_step_mm: float = 3.0
@@ -84,6 +87,7 @@ class CoarsePlannerConfig:
     wrap_rz: bool = True
     batch_size: int = 256
     margin_mm: float = 0.0
+    full_image: bool = True
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for impossible values."""

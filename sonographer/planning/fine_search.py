@@ -32,7 +32,7 @@ from typing import Callable, Generator
 import numpy as np
 
 from sonographer.geometry import probe_pose_from_vector
-from sonographer.planning.config import STRATEGIES, FineSearchConfig  # noqa: F401  (STRATEGIES re-exported)
+from sonographer.planning.config import FineSearchConfig
 
 def apply_offset(vector: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """Pose vector ``(x, y, z, rx, ry, rz)`` shifted by a search offset ``(dx, dy, drz, drx)`` (SI)."""

@@ -1,0 +1,351 @@
+"""The autonomous acquisition loop as one Diagram: station + B-mode synthesizer + sweep recorder +
+compounding and coarse planner + live reward + fine-search supervisor.
+
+.. code-block:: yaml
+
+    name: Acquisition
+    subsystems: station (AcquisitionStation with imaging), sweep_recorder (SweepRecorder),
+      video_recorder (SweepRecorder, optional), coarse_planner (CoarsePlannerSystem),
+      reward (RewardSystem), supervisor (FineSearchSupervisor), visualizer (optional)
+    output_ports:
+    - X_WI              # measured probe pose
+    - contact_force     # (1,) N
+    - phase             # (1,) index into systems.fine_search_supervisor.PHASES
+    - search_status     # (3,) [moves, best reward, done]
+    - reward            # (1,) live reward
+    - bmode_image       # abstract uint8 image
+
+:func:`MakeAcquisitionDiagram` builds it; :func:`RunScan` builds, runs it to the end and measures the
+result against the phantom's ground truth (:mod:`sonographer.planning.metrics`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from sonographer.errors import SonographerError
+from sonographer.geometry import PROBE_WIDTH_M, ImageGeometry, probe_pose_from_vector
+from sonographer.planning.coarse import check_image_shape, slice_geometry
+from sonographer.planning.metrics import phantom_errors
+from sonographer.planning.scan_path import (ScanPath, check_region_on_surface, check_region_reachable,
+                                            plan_scan_path)
+from sonographer.scenario import Scenario
+from sonographer.systems.coarse_planner import CoarsePlannerSystem
+from sonographer.systems.reward_system import RewardSystem
+from sonographer.systems.fine_search_supervisor import DONE, FAILED, PHASES, FineSearchSupervisor, make_sweep_plan
+from sonographer.systems.sweep_recorder import SweepRecorder
+
+from .station import MakeAcquisitionStation, SetStationInitialConfiguration, SolveProbeIK
+
+
+def region_points_Ph(scenario: Scenario, box_size_m: np.ndarray) -> np.ndarray:
+    """(3, 3) scan region points in Ph, metres: ``scan.region_mm`` or the top face less ``margin_mm``."""
+    scan = scenario.scan
+    if scan.region_mm:
+        pts = np.array([[p[0] * 1e-3, p[1] * 1e-3, 0.0] for p in scan.region_mm])
+    else:
+        hx, hy = np.asarray(box_size_m[:2]) / 2 - scan.margin_mm * 1e-3
+        if hx <= 0 or hy <= 0:
+            raise SonographerError(f"scan.margin_mm = {scan.margin_mm} leaves no region on the phantom")
+        pts = np.array([[hx, -hy, 0.0], [-hx, -hy, 0.0], [-hx, hy, 0.0]])
+    check_region_on_surface(pts, box_size_m)
+    return pts
+
+
+def plan_sweep_path(scenario: Scenario, phantom, X_WPh: np.ndarray) -> ScanPath:
+    """The eq. 13 path over the scenario's region, in W (points on the phantom surface)."""
+    pts_Ph = region_points_Ph(scenario, phantom.box_size_m)
+    pts_W = (X_WPh[:3, :3] @ pts_Ph.T).T + X_WPh[:3, 3]
+    check_region_reachable(pts_W)
+    return plan_scan_path(pts_W[0], pts_W[1], pts_W[2], PROBE_WIDTH_M, scenario.scan.overlap_mm * 1e-3)
+
+
+def default_start_pose(X_WPh: np.ndarray, offset_m: tuple[float, float] = (0.0, 0.0), yaw_rad: float = 0.0,
+                       height_m: float = 0.08) -> np.ndarray:
+    """A probe pose ``height_m`` above the phantom's centre (plus an offset in W), pointing down."""
+    p = X_WPh[:3, 3]
+    return probe_pose_from_vector(p[0] + offset_m[0], p[1] + offset_m[1], p[2] + height_m, rz=yaw_rad)
+
+
+@dataclass
+class AcquisitionHandles:
+    """Parts of a built acquisition diagram (for running, tests and tools)."""
+
+    station: Any
+    station_handles: Any
+    recorder: SweepRecorder
+    planner: CoarsePlannerSystem
+    supervisor: FineSearchSupervisor
+    video: SweepRecorder | None
+    phantom: Any
+    X_WPh: np.ndarray
+    path_W: ScanPath
+    sweep_plan: Any
+    X_WI_start: np.ndarray
+    q0: np.ndarray
+    live_geometry: ImageGeometry
+    loggers: dict[str, Any] = field(default_factory=dict)
+    visualizer: Any = None
+
+
+def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | None = None,
+                           video_period_s: float | None = 0.1, progress: bool = False):
+    """Builds the acquisition Diagram.
+
+    Args:
+        scenario: the station and the ``scan``, ``planner``, ``fine_search`` sections; imaging is
+            switched on whatever ``imaging.enabled`` says.
+        scorer: a ``RewardScorer``; its image size must equal
+            ``imaging.rows x imaging.cols``.
+        meshcat: draw the station, the sweep path, candidate poses, chosen plane and live image.
+        X_WI_start: the probe's start pose (default: 80 mm above the phantom centre).
+        video_period_s: record every live image at this period for the B-mode video (None: no video).
+        progress: tqdm bar of the coarse planner.
+
+    Returns:
+        ``(diagram, AcquisitionHandles)``.
+
+    Raises:
+        SonographerError: bad region, unreachable start or path, model for another image size.
+    """
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.imaging.presets import get_preset
+    from sonographer.tracked.compounding import CompoundingConfig
+
+    scenario = dataclasses.replace(scenario, imaging=dataclasses.replace(scenario.imaging, enabled=True))
+    im = scenario.imaging
+    check_image_shape(scorer.image_shape, im.rows, im.cols, source="the live images (imaging.rows/cols)")
+    phantom = get_phantom(scenario.phantom.name)
+    preset = get_preset(im.preset)
+    live_geometry = ImageGeometry(depth_m=preset.depth_m, rows=im.rows, cols=im.cols)
+
+    builder = DiagramBuilder()
+    station, st = MakeAcquisitionStation(scenario, meshcat, return_handles=True)
+    builder.AddNamedSystem("station", station)
+    X_WPh = st.X_WPh
+    path_W = plan_sweep_path(scenario, phantom, X_WPh)
+    if X_WI_start is None:
+        X_WI_start = default_start_pose(X_WPh)
+    scan = scenario.scan
+    force = scan.contact_force_n
+    sweep_plan = make_sweep_plan(path_W, X_WI_start, force, scan.speed_mm_s * 1e-3, scan.hover_mm * 1e-3)
+    # Reachability: the start, and every corner of the sweep (the fine search stays within 10 mm/deg).
+    q0 = SolveProbeIK(st.control_plant, X_WI_start, what="start pose")
+    q_prev = q0
+    for k, X in enumerate(sweep_plan.X_WI[1:], start=1):
+        q_prev = SolveProbeIK(st.control_plant, X, q_seed=q_prev, what=f"sweep waypoint {k}")
+
+    recorder = builder.AddNamedSystem("sweep_recorder", SweepRecorder(
+        (live_geometry.dx, live_geometry.dz), period_s=im.period_s, min_force_N=0.5 * force))
+    compounding = CompoundingConfig(spacing_m=(scan.spacing_mm * 1e-3,) * 3, interpolation=scan.interpolation,
+                                    compounding=scan.compounding)
+    planner = builder.AddNamedSystem("coarse_planner", CoarsePlannerSystem(
+        scorer.score, slice_geometry(scorer.image_shape, preset.depth_m), scenario.planner, compounding,
+        progress=progress))
+    reward = builder.AddNamedSystem("reward", RewardSystem(scorer))
+    supervisor = builder.AddNamedSystem("supervisor", FineSearchSupervisor(
+        sweep_plan, scenario.fine_search, force, scan.hover_mm * 1e-3))
+
+    c = builder.Connect
+    c(station.GetOutputPort("bmode_image"), recorder.GetInputPort("bmode_image"))
+    c(station.GetOutputPort("X_WImage"), recorder.GetInputPort("X_WImage"))
+    c(station.GetOutputPort("X_WI"), recorder.GetInputPort("X_WI"))
+    c(station.GetOutputPort("contact_force"), recorder.GetInputPort("contact_force"))
+    c(supervisor.GetOutputPort("record"), recorder.GetInputPort("record"))
+    c(recorder.GetOutputPort("sequence"), planner.GetInputPort("sequence"))
+    c(supervisor.GetOutputPort("plan_request"), planner.GetInputPort("plan_request"))
+    c(station.GetOutputPort("bmode_image"), reward.GetInputPort("bmode_image"))
+    c(station.GetOutputPort("X_WI"), supervisor.GetInputPort("X_WI"))
+    c(station.GetOutputPort("contact_force"), supervisor.GetInputPort("contact_force"))
+    c(reward.GetOutputPort("reward"), supervisor.GetInputPort("reward"))
+    c(planner.GetOutputPort("coarse_ready"), supervisor.GetInputPort("coarse_ready"))
+    c(planner.GetOutputPort("coarse_vector"), supervisor.GetInputPort("coarse_vector"))
+    c(station.GetOutputPort("safety_stopped"), supervisor.GetInputPort("safety_stopped"))
+    c(supervisor.GetOutputPort("X_WI_desired"), station.GetInputPort("X_WI_desired"))
+    c(supervisor.GetOutputPort("contact_force_desired"), station.GetInputPort("contact_force_desired"))
+
+    video = None
+    if video_period_s:
+        video = builder.AddNamedSystem("video_recorder", SweepRecorder(
+            (live_geometry.dx, live_geometry.dz), period_s=video_period_s, min_force_N=-1.0))
+        always = builder.AddNamedSystem("video_on", ConstantVectorSource([1.0]))
+        c(always.get_output_port(), video.GetInputPort("record"))
+        for name in ("bmode_image", "X_WImage", "X_WI", "contact_force"):
+            c(station.GetOutputPort(name), video.GetInputPort(name))
+
+    dt = scenario.plant.time_step
+    loggers = {"contact_force": LogVectorOutput(station.GetOutputPort("contact_force"), builder, dt),
+               "phase": LogVectorOutput(supervisor.GetOutputPort("phase"), builder, 0.01)}
+    visualizer = None
+    if meshcat is not None:
+        from sonographer.systems.acquisition_visualizer import AcquisitionVisualizer
+        visualizer = builder.AddNamedSystem("visualizer", AcquisitionVisualizer(
+            meshcat, path_W, live_geometry, publish_period_s=scenario.visualization.publish_period_s))
+        c(station.GetOutputPort("bmode_image"), visualizer.GetInputPort("bmode_image"))
+        c(station.GetOutputPort("X_WI"), visualizer.GetInputPort("X_WI"))
+        c(planner.GetOutputPort("coarse_ready"), visualizer.GetInputPort("coarse_ready"))
+        c(planner.GetOutputPort("coarse_result"), visualizer.GetInputPort("coarse_result"))
+
+    builder.ExportOutput(station.GetOutputPort("X_WI"), "X_WI")
+    builder.ExportOutput(station.GetOutputPort("contact_force"), "contact_force")
+    builder.ExportOutput(supervisor.GetOutputPort("phase"), "phase")
+    builder.ExportOutput(supervisor.GetOutputPort("search_status"), "search_status")
+    builder.ExportOutput(reward.GetOutputPort("reward"), "reward")
+    builder.ExportOutput(station.GetOutputPort("bmode_image"), "bmode_image")
+    diagram = builder.Build()
+    diagram.set_name("Acquisition")
+    handles = AcquisitionHandles(station=station, station_handles=st, recorder=recorder, planner=planner,
+                                 supervisor=supervisor, video=video, phantom=phantom, X_WPh=X_WPh, path_W=path_W,
+                                 sweep_plan=sweep_plan, X_WI_start=X_WI_start, q0=q0, live_geometry=live_geometry,
+                                 loggers=loggers, visualizer=visualizer)
+    return diagram, handles
+
+
+@dataclass
+class ScanResult:
+    """Everything a scan produced.
+
+    Attributes:
+        report: the JSON report (see docs/planning.md for the keys).
+        volume: the compounded sweep (a ``Volume`` in W) or None.
+        coarse: the ``CoarseResult`` or None.
+        sweep: the recorded ``TrackedSequence``.
+        video: the live frames (``TrackedSequence``) for the B-mode video, or None.
+        history: the fine search's visited poses and rewards.
+        X_WI_final: (4, 4) measured final probe pose.
+    """
+
+    report: dict[str, Any]
+    volume: Any
+    coarse: Any
+    sweep: Any
+    video: Any
+    history: list[dict]
+    X_WI_final: np.ndarray
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | None = None,
+            progress: bool = True, max_sim_time_s: float = 1200.0, video_period_s: float | None = 0.1,
+            realtime: bool = False) -> ScanResult:
+    """Builds the acquisition diagram, runs it until the supervisor is done (or fails), measures.
+
+    A run that ends in the supervisor's ``failed`` phase (safety stop, failed coarse plan) or does not
+    finish within ``max_sim_time_s`` still returns, with ``report["status"] == "failed"`` and the reason
+    in ``report["failure"]``.
+
+    Raises:
+        SonographerError: bad inputs (see :func:`MakeAcquisitionDiagram`); a coarse plan that finds no
+            valid virtual slice (``DataError``).
+    """
+    wall0 = time.perf_counter()
+    diagram, h = MakeAcquisitionDiagram(scenario, scorer, meshcat, X_WI_start, video_period_s,
+                                        progress=False)
+    build_s = time.perf_counter() - wall0
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    SetStationInitialConfiguration(h.station, h.station.GetMyMutableContextFromRoot(context), h.q0)
+    phase_port = diagram.GetOutputPort("phase")
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=None, desc="scan", unit=" sim s", leave=False,
+                   bar_format="{desc} [{postfix}]: {n:.1f} sim s [{elapsed}]")
+    marks = {"last": 0.0, "phase": -1}
+
+    def monitor(root_context):
+        t = root_context.get_time()
+        phase = int(phase_port.Eval(root_context)[0])
+        if phase != marks["phase"]:
+            marks["phase"] = phase
+            if bar is not None:
+                bar.set_postfix_str(PHASES[phase])
+        if bar is not None and t - marks["last"] >= 0.1:
+            bar.update(t - marks["last"])
+            marks["last"] = t
+        if phase in (DONE, FAILED):
+            return EventStatus.ReachedTermination(None, PHASES[phase])
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    if realtime:
+        simulator.set_target_realtime_rate(1.0)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(max_sim_time_s)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - wall0
+    sim_t = context.get_time()
+    phase = int(phase_port.Eval(context)[0])
+    volume, coarse, compound_s, plan_error = h.planner.result(context)
+    summary = h.supervisor.summary(context)
+    failure = None
+    if phase != DONE:
+        failure = plan_error or ("the station's safety stop latched (contact force above the limit)"
+                                 if phase == FAILED else
+                                 f"the scan did not finish within {max_sim_time_s:.0f} s of simulated time "
+                                 f"(phase {PHASES[phase]})")
+    X_WI_final = diagram.GetOutputPort("X_WI").Eval(context).GetAsMatrix4()
+    errors = phantom_errors(h.phantom, h.X_WPh, X_WI_final).as_report() if phase == DONE else {
+        "e_d_mm": None, "e_r_deg": None, "e_3d_mm": None}
+    forces = h.loggers["contact_force"].FindLog(context).data()[0]
+    sweep = h.recorder.sequence(context)
+    video = h.video.sequence(context) if h.video is not None else None
+    report: dict[str, Any] = {
+        "status": "done" if phase == DONE else "failed", "failure": failure,
+        "phantom": h.phantom.name, "anatomy": h.phantom.kind, "target_kind": h.phantom.target_kind,
+        "phantom_pose": {"x_mm": scenario.phantom.x_mm, "y_mm": scenario.phantom.y_mm,
+                         "yaw_deg": scenario.phantom.yaw_deg},
+        **errors,
+        "max_force_N": float(np.max(np.abs(forces))) if len(forces) else 0.0,
+        "n_coarse_images": None, "coarse_plan_s": None,
+        "fine_strategy": scenario.fine_search.strategy,
+        "fine_moves": summary["fine_moves"],
+        "fine_best_reward": summary["best_reward"],
+        "sweep_frames": len(sweep),
+        "sweep_lines": int(len(h.path_W.lines)),
+        "compounding_s": compound_s if volume is not None else None,
+        "volume_shape_xyz": list(volume.shape_xyz) if volume is not None else None,
+        "sim_time_s": sim_t,
+        "build_s": build_s,
+        "total_wall_s": wall,
+        "realtime_factor": sim_t / wall if wall > 0 else None,
+        "final_offset": _offset_report(summary["final_offset"]),
+    }
+    if coarse is not None:
+        timings = coarse.timings_s
+        coarse_errors = phantom_errors(h.phantom, h.X_WPh, coarse.pose)
+        report.update({
+            "n_coarse_images": coarse.n_images,
+            "coarse_plan_s": timings["total"],
+            "coarse_slice_ms_per_image": 1e3 * timings["slice"] / max(1, coarse.n_images),
+            "coarse_reward_ms_per_image": 1e3 * timings["score"] / max(1, coarse.n_images),
+            "coarse_e_d_mm": coarse_errors.position_m * 1e3,
+            "coarse_e_r_deg": math.degrees(coarse_errors.rotation_rad),
+            "coarse_reward": coarse.reward, "coarse_smoothed_reward": coarse.smoothed_reward,
+            "coarse_pose_vector": _vector_report(coarse.vector)})
+    return ScanResult(report=report, volume=volume, coarse=coarse, sweep=sweep, video=video,
+                      history=summary["history"], X_WI_final=X_WI_final,
+                      extra={"diagram": diagram, "simulator": simulator, "handles": h})
+
+
+def _vector_report(v: np.ndarray) -> dict[str, float]:
+    return {"x_mm": v[0] * 1e3, "y_mm": v[1] * 1e3, "z_mm": v[2] * 1e3, "rx_deg": math.degrees(v[3]),
+            "ry_deg": math.degrees(v[4]), "rz_deg": math.degrees(v[5])}
+
+
+def _offset_report(o: np.ndarray | None) -> dict[str, float] | None:
+    if o is None:
+        return None
+    return {"dx_mm": o[0] * 1e3, "dy_mm": o[1] * 1e3, "drz_deg": math.degrees(o[2]), "drx_deg": math.degrees(o[3])}

@@ -1,0 +1,314 @@
+"""The acquisition supervisor: sweep, wait for the coarse pose, approach it, fine search, finish.
+
+It drives the station's ``X_WI_desired`` / ``contact_force_desired`` through the whole loop:
+
+1. ``sweep``: plays the multi-line sweep plan (:func:`make_sweep_plan`) under force control;
+   ``record`` is 1 on the sweep lines.
+2. ``plan``: raises ``plan_request`` and waits for the coarse planner's ``coarse_ready``.
+3. ``approach``: lifts the probe, moves above the coarse pose, descends and presses with the
+   contact force (pose mode in the air, force mode from a few millimetres above the surface).
+4. ``search``: asks the fine-search strategy for the next offset, moves there in contact, waits
+   ``settle_s``, reads the live image's ``reward`` and tells the strategy; repeats until it is done.
+5. ``finish``: moves to the best pose found and settles; then ``done``.  A latched safety stop of the
+   station ends the run in ``failed``.
+
+State: the phase and move timing in discrete state; the strategy object, the approach and move plans
+and the search history in a per-context box in abstract state that only the discrete update writes,
+always together with a bump of the discrete ``version`` (so cached outputs are recomputed).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from sonographer.planning.config import FineSearchConfig
+from sonographer.planning.fine_search import FineSearch, offset_pose
+from sonographer.planning.scan_path import ScanPath
+from sonographer.systems.probe_command import ProbeCommandPlan
+
+PHASES = ("sweep", "plan", "approach", "search", "finish", "done", "failed")
+"""Phase names; the ``phase`` output carries the index into this tuple."""
+
+SWEEP, PLAN, APPROACH, SEARCH, FINISH, DONE, FAILED = range(len(PHASES))
+# Discrete state layout.
+_PHASE, _T_PHASE, _T_MOVE_END, _VERSION, _N_MOVES, _BEST = range(6)
+_STATE_SIZE = 6
+
+
+def _move_time(X_a: np.ndarray, X_b: np.ndarray, speed_m_s: float, turn_rad_s: float,
+               minimum_s: float = 0.05) -> float:
+    """Duration of a straight move between two poses at the given linear and angular speeds, s."""
+    dp = float(np.linalg.norm(X_b[:3, 3] - X_a[:3, 3]))
+    R = X_a[:3, :3].T @ X_b[:3, :3]
+    angle = math.acos(max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0)))
+    return max(minimum_s, dp / speed_m_s, angle / turn_rad_s)
+
+
+def _along_axis(X: np.ndarray, distance_m: float) -> np.ndarray:
+    """``X`` moved by ``distance_m`` along its own z_I (positive: into the tissue)."""
+    out = X.copy()
+    out[:3, 3] = X[:3, 3] + distance_m * X[:3, 2]
+    return out
+
+
+def make_sweep_plan(path_W: ScanPath, X_WI_start: np.ndarray, force_N: float, speed_m_s: float,
+                    hover_m: float, travel_speed_m_s: float = 0.04, turn_rad_s: float = math.radians(30),
+                    standoff_m: float = 0.003, press_s: float = 1.0) -> ProbeCommandPlan:
+    """The sweep as a probe command plan: travel above the first line, press, sweep every line, retract.
+
+    Args:
+        path_W: the scan path with its points on the phantom surface in W.
+        X_WI_start: (4, 4) the probe's pose when the plan starts.
+        force_N: contact force while on the tissue, N.
+        speed_m_s: speed along the lines (and across between lines), m/s.
+        hover_m: travel height above the surface, m.
+        travel_speed_m_s, turn_rad_s: speeds of the moves in the air.
+        standoff_m: pose mode ends this far above the surface; force mode makes the contact.
+        press_s: time to make contact and settle before the first line, s.
+
+    Phases: "approach" in the air, "press", "slide" along the lines (frames are recorded there),
+    "retract" back to the hover height, "done".
+    """
+    surface = path_W.waypoint_poses()
+    times, poses, forces, phases = [0.0], [np.asarray(X_WI_start, float)], [0.0], ["approach"]
+
+    def knot(dt: float, X: np.ndarray, force: float, phase: str) -> None:
+        times.append(times[-1] + dt)
+        poses.append(X)
+        forces.append(force)
+        phases.append(phase)
+
+    above = _along_axis(surface[0], -hover_m)
+    knot(_move_time(poses[-1], above, travel_speed_m_s, turn_rad_s), above, 0.0, "approach")
+    standoff = _along_axis(surface[0], -standoff_m)
+    knot((hover_m - standoff_m) / travel_speed_m_s, standoff, force_N, "press")
+    knot(press_s, standoff, force_N, "slide")
+    for X in surface[1:]:
+        target = _along_axis(X, -standoff_m)
+        knot(_move_time(poses[-1], target, speed_m_s, turn_rad_s), target, force_N, "slide")
+    phases[-1] = "retract"
+    forces[-1] = 0.0
+    knot(hover_m / travel_speed_m_s, _along_axis(surface[-1], -hover_m), 0.0, "done")
+    return ProbeCommandPlan(np.array(times), np.array(poses), np.array(forces), phases)
+
+
+def make_approach_plan(X_from: np.ndarray, X_target: np.ndarray, force_N: float, hover_m: float,
+                       travel_speed_m_s: float = 0.04, turn_rad_s: float = math.radians(30),
+                       standoff_m: float = 0.003, press_s: float = 1.5) -> ProbeCommandPlan:
+    """Lift to ``hover_m`` above the surface, travel above ``X_target``, descend, press with ``force_N``.
+
+    Times start at 0; the last knot is the end of the press.
+    """
+    X_from = np.asarray(X_from, float)
+    lifted = X_from.copy()
+    lifted[2, 3] = max(X_from[2, 3], X_target[2, 3] + hover_m)
+    above = _along_axis(X_target, -hover_m)
+    standoff = _along_axis(X_target, -standoff_m)
+    times, poses = [0.0], [X_from]
+    for X in (lifted, above, standoff):
+        times.append(times[-1] + _move_time(poses[-1], X, travel_speed_m_s, turn_rad_s))
+        poses.append(X)
+    times.append(times[-1] + press_s)
+    poses.append(standoff)
+    return ProbeCommandPlan(np.array(times), np.array(poses), np.array([0.0, 0.0, 0.0, force_N, force_N]),
+                            ["approach", "approach", "approach", "press", "press"])
+
+
+class _Box:
+    """Per-context mutable part of the supervisor's state (see module docstring)."""
+
+    def __init__(self) -> None:
+        self.search: FineSearch | None = None
+        self.coarse_vector: np.ndarray | None = None
+        self.approach: ProbeCommandPlan | None = None
+        self.move: ProbeCommandPlan | None = None
+        self.pending_offset: np.ndarray | None = None
+        self.history: list[dict] = []
+        self.final_offset: np.ndarray | None = None
+
+    def __deepcopy__(self, memo) -> "_Box":
+        if self.search is not None:
+            raise RuntimeError("FineSearchSupervisor: a context cannot be cloned during the fine search")
+        out = _Box()
+        out.coarse_vector, out.approach, out.move = self.coarse_vector, self.approach, self.move
+        out.history = list(self.history)
+        return out
+
+
+class FineSearchSupervisor(LeafSystem):
+    """Supervises the acquisition: sweep, coarse plan, approach, fine search, finish.
+
+    .. code-block:: yaml
+
+        name: FineSearchSupervisor
+        input_ports:
+        - X_WI              # abstract RigidTransform: measured probe pose
+        - contact_force     # (1,) N
+        - reward            # (1,) reward of the current live B-mode image
+        - coarse_ready      # (1,) from CoarsePlannerSystem
+        - coarse_vector     # (6,) coarse pose vector (x, y, z, rx, ry, rz)
+        - safety_stopped    # (1,) from the station
+        output_ports:
+        - X_WI_desired            # abstract RigidTransform
+        - contact_force_desired   # (1,) N
+        - record                  # (1,) 1 while sweeping a line
+        - plan_request            # (1,) 1 once the sweep is over
+        - phase                   # (1,) index into PHASES
+        - search_status           # (3,) [moves so far, best reward so far, done 0/1]
+
+    Args:
+        sweep_plan: from :func:`make_sweep_plan` (times from 0 = the start of the simulation).
+        fine: the fine-search strategy and its motion settings.
+        force_N: contact force during approach and search, N.
+        hover_m: travel height above the surface, m.
+        period_s: supervisor period, s.
+    """
+
+    def __init__(self, sweep_plan: ProbeCommandPlan, fine: FineSearchConfig, force_N: float, hover_m: float,
+                 period_s: float = 0.01):
+        super().__init__()
+        fine.validate()
+        self._sweep, self._fine, self._force, self._hover = sweep_plan, fine, float(force_N), float(hover_m)
+        self._speed = fine.move_speed_mm_s * 1e-3
+        self._turn = math.radians(fine.turn_speed_deg_s)
+        self.DeclareAbstractInputPort("X_WI", AbstractValue.Make(RigidTransform()))
+        self.DeclareVectorInputPort("contact_force", 1)
+        self.DeclareVectorInputPort("reward", 1)
+        self.DeclareVectorInputPort("coarse_ready", 1)
+        self.DeclareVectorInputPort("coarse_vector", 6)
+        self.DeclareVectorInputPort("safety_stopped", 1)
+        initial = np.zeros(_STATE_SIZE)
+        initial[_BEST] = -np.inf
+        self._state = self.DeclareDiscreteState(initial)
+        self._box = self.DeclareAbstractState(AbstractValue.Make(_Box()))
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        deps = {self.time_ticket(), self.discrete_state_ticket(self._state)}
+        self.DeclareAbstractOutputPort("X_WI_desired", lambda: AbstractValue.Make(RigidTransform()),
+                                       self._calc_pose, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("contact_force_desired", 1, self._calc_force, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("record", 1, self._calc_record, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("plan_request", 1,
+                                     lambda c, o: o.SetAtIndex(0, float(self._s(c)[_PHASE] >= PLAN)),
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("phase", 1, lambda c, o: o.SetAtIndex(0, self._s(c)[_PHASE]),
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("search_status", 3, self._calc_status, prerequisites_of_calc=deps)
+
+    # --- helpers -------------------------------------------------------------------------------------
+    def _s(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._state).get_value()
+
+    def _b(self, context) -> _Box:
+        return context.get_abstract_state(self._box).get_value()
+
+    def _target(self, box: _Box, offset: np.ndarray) -> np.ndarray:
+        return offset_pose(box.coarse_vector, offset)
+
+    def _start_move(self, box: _Box, s: np.ndarray, t: float, X_to: np.ndarray) -> None:
+        X_from = box.move.X_WI[-1] if box.move is not None else box.approach.X_WI[-1]
+        duration = _move_time(X_from, X_to, self._speed, self._turn)
+        box.move = ProbeCommandPlan(np.array([t, t + duration]), np.array([X_from, X_to]),
+                                    np.array([self._force, self._force]), ["press", "press"])
+        s[_T_MOVE_END] = t + duration
+
+    # --- the state machine ---------------------------------------------------------------------------
+    def _update(self, context, discrete_state) -> None:
+        s = self._s(context).copy()
+        t = context.get_time()
+        phase = int(s[_PHASE])
+        box = self._b(context)
+        changed = False
+        if phase in (DONE, FAILED):
+            return
+        if self.GetInputPort("safety_stopped").Eval(context)[0] > 0.5:
+            s[_PHASE], s[_T_PHASE], changed = FAILED, t, True
+        elif phase == SWEEP:
+            if t >= self._sweep.end_time_s:
+                s[_PHASE], s[_T_PHASE], changed = PLAN, t, True
+        elif phase == PLAN:
+            ready = self.GetInputPort("coarse_ready").Eval(context)[0]
+            if ready < -0.5:
+                s[_PHASE], s[_T_PHASE], changed = FAILED, t, True
+            elif ready > 0.5:
+                box.coarse_vector = np.array(self.GetInputPort("coarse_vector").Eval(context), float)
+                box.approach = make_approach_plan(self._sweep.X_WI[-1], self._target(box, np.zeros(4)),
+                                                  self._force, self._hover)
+                s[_PHASE], s[_T_PHASE], changed = APPROACH, t, True
+        elif phase == APPROACH:
+            if t >= s[_T_PHASE] + box.approach.end_time_s:
+                box.search = FineSearch(self._fine)
+                box.pending_offset = box.search.ask()
+                self._start_move(box, s, t, self._target(box, box.pending_offset))
+                s[_PHASE], s[_T_PHASE], changed = SEARCH, t, True
+        elif phase == SEARCH:
+            if t >= s[_T_MOVE_END] + self._fine.settle_s:
+                reward = float(self.GetInputPort("reward").Eval(context)[0])
+                X_meas = self.GetInputPort("X_WI").Eval(context).GetAsMatrix4()
+                box.search.tell(reward)
+                box.history.append({"time_s": t, "offset": box.pending_offset.copy(), "reward": reward,
+                                    "X_WI": X_meas,
+                                    "contact_force_N": float(self.GetInputPort("contact_force").Eval(context)[0])})
+                s[_N_MOVES] = box.search.n_moves
+                s[_BEST] = box.search.best_reward
+                box.pending_offset = box.search.ask()
+                if box.pending_offset is None:
+                    box.final_offset = box.search.best_offset.copy()
+                    self._start_move(box, s, t, self._target(box, box.final_offset))
+                    s[_PHASE], s[_T_PHASE] = FINISH, t
+                else:
+                    self._start_move(box, s, t, self._target(box, box.pending_offset))
+                changed = True
+        elif phase == FINISH:
+            if t >= s[_T_MOVE_END] + self._fine.settle_s:
+                s[_PHASE], s[_T_PHASE], changed = DONE, t, True
+        if changed:
+            s[_VERSION] += 1
+            discrete_state.set_value(self._state, s)
+
+    # --- outputs -------------------------------------------------------------------------------------
+    def _command(self, context) -> tuple[np.ndarray, float, str]:
+        s = self._s(context)
+        t = context.get_time()
+        phase = int(s[_PHASE])
+        box = self._b(context)
+        if phase == SWEEP:
+            return self._sweep.pose(t), self._sweep.force(t), self._sweep.phase(t)
+        if phase == PLAN or (phase == FAILED and box.approach is None):
+            return self._sweep.X_WI[-1], 0.0, "plan"
+        if phase == APPROACH or (phase == FAILED and box.move is None):
+            tau = t - s[_T_PHASE]
+            return box.approach.pose(tau), box.approach.force(tau), "approach"
+        if phase == FAILED:
+            return box.move.X_WI[-1], 0.0, "failed"
+        return box.move.pose(t), self._force, PHASES[phase]
+
+    def _calc_pose(self, context, output) -> None:
+        output.set_value(RigidTransform(self._command(context)[0]))
+
+    def _calc_force(self, context, output) -> None:
+        output.SetAtIndex(0, self._command(context)[1])
+
+    def _calc_record(self, context, output) -> None:
+        output.SetAtIndex(0, 1.0 if self._command(context)[2] == "slide" else 0.0)
+
+    def _calc_status(self, context, output) -> None:
+        s = self._s(context)
+        output.SetFromVector([s[_N_MOVES], s[_BEST] if np.isfinite(s[_BEST]) else 0.0,
+                              float(s[_PHASE] in (DONE, FAILED))])
+
+    # --- results -------------------------------------------------------------------------------------
+    def summary(self, root_context) -> dict:
+        """Phase, coarse vector, final offset, moves and the search history from a root context."""
+        context = self.GetMyContextFromRoot(root_context)
+        s, box = self._s(context), self._b(context)
+        return {"phase": PHASES[int(s[_PHASE])], "fine_moves": int(s[_N_MOVES]),
+                "best_reward": float(s[_BEST]) if np.isfinite(s[_BEST]) else None,
+                "coarse_vector": None if box.coarse_vector is None else box.coarse_vector.copy(),
+                "final_offset": None if box.final_offset is None else box.final_offset.copy(),
+                "final_pose_desired": None if box.move is None else box.move.X_WI[-1].copy(),
+                "history": list(box.history)}
