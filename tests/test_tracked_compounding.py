@@ -185,3 +185,30 @@ def test_latest_linear_takes_the_last_frame_where_planes_coincide():
     swapped = compound(seq.subset([1, 0]), CompoundingConfig(spacing_m=(0.5 * MM,) * 3, interpolation="linear",
                                                              compounding="latest"))
     assert set(np.unique(swapped.data[swapped.covered])) == {40}
+
+
+def test_fan_mask_follows_plus_edges_and_radii():
+    from sonographer.tracked.compounding import fan_mask
+
+    config = CompoundingConfig(fan_angles_deg=(-45.0, 45.0), fan_origin_px=(10.0, 0.0),
+                               fan_radius_start_px=3.0, fan_radius_stop_px=8.0)
+    mask = fan_mask(config, rows=12, cols=21)
+    # Row 5: edges at ceil(-5 + 10 + 1) = 6 and floor(5 + 10 - 1) = 14; stop radius: dx = sqrt(64 - 25) = 6.24
+    # -> columns ceil(10 - 6.24 + 1) = 5 .. floor(10 + 6.24 - 1) = 15; start radius 3 < 5: nothing skipped.
+    assert np.flatnonzero(mask[5]).tolist() == list(range(6, 15))
+    # Row 2: edges 9 .. 11; inside the start radius (dx = sqrt(9 - 4) = 2.24): skip ceil(8.76) = 9 .. floor(11.24) = 11.
+    assert not mask[2].any()
+    # Rows beyond the stop radius are empty.
+    assert not mask[9:].any()
+    assert fan_mask(CompoundingConfig(), 12, 21) is None
+
+
+def test_fan_clipping_limits_what_is_pasted():
+    frames = np.full((1, 12, 21), 77, dtype=np.uint8)
+    seq = plane_sequence(frames, [0.0], pixel_m=0.5 * MM)
+    config = CompoundingConfig(spacing_m=(0.5 * MM,) * 3, interpolation="nearest", compounding="maximum",
+                               fan_angles_deg=(-45.0, 45.0), fan_origin_px=(10.0, 0.0), fan_radius_stop_px=8.0)
+    from sonographer.tracked.compounding import fan_mask
+
+    vol = compound(seq, config)
+    np.testing.assert_array_equal(vol.covered[0], fan_mask(config, 12, 21))

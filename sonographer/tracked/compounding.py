@@ -65,6 +65,9 @@ class CompoundingConfig:
         skip_interval: use every n-th frame [SkipInterval].
         pixel_rejection_threshold: pixels darker than this grey level are not pasted, or None
             [PixelRejectionThreshold].
+        fan_angles_deg: (left, right) fan edge angles for curvilinear images, or None for no fan
+            clipping [FanAnglesDeg]; with ``fan_origin_px`` (col, row) [FanOriginPixel] and the radii
+            ``fan_radius_start_px`` / ``fan_radius_stop_px`` [FanRadiusStartPixel / StopPixel].
     """
 
     spacing_m: tuple[float, float, float] = (5e-4, 5e-4, 5e-4)
@@ -77,6 +80,10 @@ class CompoundingConfig:
     output_size: tuple[int, int, int] | None = None
     skip_interval: int = 1
     pixel_rejection_threshold: float | None = None
+    fan_angles_deg: tuple[float, float] | None = None
+    fan_origin_px: tuple[float, float] = (0.0, 0.0)
+    fan_radius_start_px: float = 0.0
+    fan_radius_stop_px: float = 500.0
 
     def __post_init__(self) -> None:
         spacing = np.asarray(self.spacing_m, dtype=float)
@@ -102,6 +109,9 @@ class CompoundingConfig:
             "clip_size_px": None if self.clip_size_px is None else list(self.clip_size_px),
             "hole_filling": [e.__dict__ for e in self.hole_filling], "skip_interval": self.skip_interval,
             "pixel_rejection_threshold": self.pixel_rejection_threshold,
+            "fan_angles_deg": None if self.fan_angles_deg is None else list(self.fan_angles_deg),
+            "fan_origin_px": list(self.fan_origin_px), "fan_radius_start_px": self.fan_radius_start_px,
+            "fan_radius_stop_px": self.fan_radius_stop_px,
         }
 
 
@@ -134,7 +144,11 @@ def config_from_plus(device_set: PlusDeviceSet | str, **overrides: Any) -> Compo
         hole_filling=tuple(settings.hole_filling) if settings.fill_holes else (),
         output_origin_m=None if grid_origin is None else tuple(float(v) / 1000.0 for v in grid_origin),
         output_size=grid_size, skip_interval=settings.skip_interval,
-        pixel_rejection_threshold=settings.pixel_rejection_threshold)
+        pixel_rejection_threshold=settings.pixel_rejection_threshold,
+        fan_angles_deg=None if settings.fan_angles_deg is None else tuple(float(a) for a in settings.fan_angles_deg),
+        fan_origin_px=tuple(float(v) for v in settings.fan_origin_px),
+        fan_radius_start_px=float(settings.fan_radius_start_px),
+        fan_radius_stop_px=float(settings.fan_radius_stop_px))
     return replace(config, **overrides) if overrides else config
 
 
@@ -152,6 +166,42 @@ def _clip_ranges(config: CompoundingConfig, rows: int, cols: int) -> tuple[range
     # Grid (AddImageToExtent): corners clamp the rectangle to the frame extent [0, cols-1] x [0, rows-1].
     corners = (max(0.0, ox), min(cols - 1.0, ox + sx), max(0.0, oy), min(rows - 1.0, oy + sy))
     return range(x0, x1 + 1), range(y0, y1 + 1), corners
+
+
+def _plus_floor(x: np.ndarray) -> np.ndarray:
+    """igsioMath::Floor on 64-bit: x is first rounded to 1/65536 (so values a hair below an integer count as it)."""
+    magic = 103079215104.0                          # 1.5 * 2**36; the +2**-17 tolerance rounds away in the sum
+    return np.floor(np.asarray(x, dtype=float) + magic) - magic
+
+
+def fan_mask(config: CompoundingConfig, rows: int, cols: int) -> np.ndarray | None:
+    """Pixels inside PLUS's fan (curvilinear clipping), bool (rows, cols); None without fan clipping.
+
+    Per image row y (relative to the fan origin), PLUS keeps columns between the two fan edge lines
+    and within the stop radius, minus those inside the start radius, with its own rounding.
+    """
+    if config.fan_angles_deg is None or (config.fan_angles_deg[0] == 0 and config.fan_angles_deg[1] == 0):
+        return None
+    left, right = sorted(float(np.tan(np.deg2rad(a))) for a in config.fan_angles_deg)
+    ox, oy = config.fan_origin_px
+    y = np.arange(rows, dtype=float) - oy
+    start = np.maximum(0.0, -_plus_floor(-(left * y + ox + 1)))
+    end = np.minimum(cols - 1.0, _plus_floor(right * y + ox - 1))
+    depth2 = y * y
+    stop = config.fan_radius_stop_px ** 2 - depth2
+    inside_stop = stop >= 0
+    stop_dx = np.sqrt(np.where(inside_stop, stop, 0.0))
+    start = np.maximum(start, -_plus_floor(-(ox - stop_dx + 1)))
+    end = np.minimum(end, _plus_floor(ox + stop_dx - 1))
+    begin = config.fan_radius_start_px ** 2 - depth2
+    skip = begin > 0
+    begin_dx = np.sqrt(np.where(skip, begin, 0.0))
+    skip_start = -_plus_floor(-(ox - begin_dx + 1))
+    skip_end = _plus_floor(ox + begin_dx - 1)
+    col = np.arange(cols, dtype=float)[None, :]
+    mask = (col >= start[:, None]) & (col <= end[:, None]) & inside_stop[:, None]
+    mask &= ~(skip[:, None] & (col >= skip_start[:, None]) & (col <= skip_end[:, None]))
+    return mask
 
 
 def output_grid(seq: TrackedSequence, config: CompoundingConfig) -> tuple[np.ndarray, tuple[int, int, int]]:
@@ -294,8 +344,11 @@ def _maximum_linear(state: _State, values: np.ndarray, base_vox: np.ndarray, rx:
 
 
 def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: range, rows: range,
-                 grid: tuple[int, int, int], config: CompoundingConfig) -> None:
-    """Pastes one frame; ``A_fixed`` (3, 4) int64 maps (col, row, 0, 1) to voxel coordinates in 1/16384."""
+                 grid: tuple[int, int, int], config: CompoundingConfig, keep_pixels: np.ndarray | None = None) -> None:
+    """Pastes one frame; ``A_fixed`` (3, 4) int64 maps (col, row, 0, 1) to voxel coordinates in 1/16384.
+
+    ``keep_pixels``: flat indices (into the clip rectangle) of the pixels inside the fan, or None for all.
+    """
     nx, ny, nz = grid
     c = np.arange(cols.start, cols.stop, dtype=np.int32)
     r = np.arange(rows.start, rows.stop, dtype=np.int32)
@@ -304,12 +357,14 @@ def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: ra
     P = (A[:, 3, None, None] + r[None, :, None] * A[:, 1, None, None]) + c[None, None, :] * A[:, 0, None, None]
     P = P.reshape(3, -1)
     values = frame[rows.start:rows.stop, cols.start:cols.stop].ravel()
+    # Which pixels land inside the grid.  Both tests are linear in P, so when the four corner
+    # pixels of the rectangle pass, every pixel does (the common case; no per-pixel test then).
+    Pc = P[:, np.array([0, len(c) - 1, (len(r) - 1) * len(c), len(r) * len(c) - 1])].astype(np.int64)
+    if keep_pixels is not None:
+        P = P[:, keep_pixels]
+        values = values[keep_pixels]
     upper = np.array([nx - 1, ny - 1, nz - 1], dtype=np.int64)[:, None] * FIXED_ONE
     nearest = config.interpolation == "nearest"
-    # Which pixels land inside the grid.  Both tests are linear in P, so when the four corner
-    # pixels pass, every pixel does (the common case; no per-pixel test then).
-    corner_index = np.array([0, len(c) - 1, (len(r) - 1) * len(c), len(r) * len(c) - 1])
-    Pc = P[:, corner_index].astype(np.int64)
     if nearest:
         # round(p) in [0, n - 1]  <=>  -8192 <= P < (n - 1) * 16384 + 8192
         all_inside = np.all((Pc >= -(FIXED_ONE >> 1)) & (Pc < upper + (FIXED_ONE >> 1)))
@@ -415,6 +470,9 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
     spacing = np.asarray(config.spacing_m, dtype=float)
     rows, cols = seq.image_shape
     col_range, row_range, _ = _clip_ranges(config, rows, cols)
+    fan = fan_mask(config, rows, cols)
+    keep_pixels = None if fan is None else np.flatnonzero(
+        fan[row_range.start:row_range.stop, col_range.start:col_range.stop].ravel())
     linear_max = config.interpolation == "linear" and config.compounding == "maximum"
     linear_mean = config.interpolation == "linear" and config.compounding == "mean"
     nearest_mean = config.interpolation == "nearest" and config.compounding == "mean"
@@ -435,7 +493,7 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
         A = np.empty((3, 4))
         A[:, :3] = X[:3, :3] / spacing[:, None]
         A[:, 3] = (X[:3, 3] - origin) / spacing
-        _paste_frame(state, seq_used.frames[k], _fixed(A), col_range, row_range, grid, config)
+        _paste_frame(state, seq_used.frames[k], _fixed(A), col_range, row_range, grid, config, keep_pixels)
     if linear_max:
         state.hit = state.max1[:-1] > 0
         state.out = np.where(state.hit, state.max1[:-1] - 1, 0).astype(np.uint8)

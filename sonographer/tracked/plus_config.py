@@ -65,6 +65,8 @@ class VolumeReconstructionSettings:
         image_frame / reference_frame: coordinate frame names (default ``Image``, ``Reference``).
         skip_interval: use every n-th frame.
         pixel_rejection_threshold: pixels darker than this are not pasted, or None.
+        fan_angles_deg / fan_origin_px / fan_radius_start_px / fan_radius_stop_px: curvilinear fan
+            clipping (FanAnglesDeg, FanOriginPixel, FanRadiusStartPixel, FanRadiusStopPixel), or None.
     """
 
     output_spacing_mm: np.ndarray
@@ -80,6 +82,10 @@ class VolumeReconstructionSettings:
     reference_frame: str = "Reference"
     skip_interval: int = 1
     pixel_rejection_threshold: float | None = None
+    fan_angles_deg: np.ndarray | None = None
+    fan_origin_px: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    fan_radius_start_px: float = 0.0
+    fan_radius_stop_px: float = 500.0
 
 
 @dataclass
@@ -202,9 +208,17 @@ def read_plus_config(path: str | Path) -> PlusDeviceSet:
         if fill not in ("ON", "OFF"):
             raise ConfigError(f"{path}: VolumeReconstruction FillHoles={fill!r}; use ON or OFF")
         fan = _numbers(path, recon_element, "FanAnglesDeg", 2)
-        if fan is not None and np.any(fan != 0):
-            raise ConfigError(f"{path}: FanAnglesDeg (curvilinear fan clipping) is not supported; "
-                              "sonographer compounds linear-probe images (use ClipRectangle)")
+        if fan is None:
+            fan = _numbers(path, recon_element, "FanAngles", 2)          # PLUS's deprecated name
+        if (recon_element.get("EnableFanAnglesAutoDetect") or "").upper() == "TRUE":
+            raise ConfigError(f"{path}: EnableFanAnglesAutoDetect is not supported; give FanAnglesDeg")
+        fan_origin = _numbers(path, recon_element, "FanOriginPixel", 2)
+        if fan_origin is None:
+            fan_origin = _numbers(path, recon_element, "FanOrigin", 2)
+        radius_start = _numbers(path, recon_element, "FanRadiusStartPixel", 1)
+        radius_stop = _numbers(path, recon_element, "FanRadiusStopPixel", 1)
+        if radius_stop is None:
+            radius_stop = _numbers(path, recon_element, "FanDepth", 1)
         skip = recon_element.get("SkipInterval")
         rejection = _numbers(path, recon_element, "PixelRejectionThreshold", 1)
         reconstruction = VolumeReconstructionSettings(
@@ -221,5 +235,8 @@ def read_plus_config(path: str | Path) -> PlusDeviceSet:
             reference_frame=recon_element.get("ReferenceCoordinateFrame") or "Reference",
             skip_interval=max(1, int(skip)) if skip and skip.strip().lstrip("-").isdigit() else 1,
             pixel_rejection_threshold=None if rejection is None else float(rejection[0]),
+            fan_angles_deg=fan, fan_origin_px=np.zeros(2) if fan_origin is None else fan_origin,
+            fan_radius_start_px=0.0 if radius_start is None else float(radius_start[0]),
+            fan_radius_stop_px=500.0 if radius_stop is None else float(radius_stop[0]),
         )
     return PlusDeviceSet(path=path, transforms=transforms, reconstruction=reconstruction)
