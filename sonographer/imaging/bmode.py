@@ -72,7 +72,7 @@ class BModeConfig:
     """
 
     elevation_sheets: int = 9
-    elevation_step_sigmas: float = 1.0
+    elevation_step_sigmas: float = 1.25
     tile_shape: tuple[int, int, int] = (128, 64, 64)
     tile_spacing_m: tuple[float, float, float] = (30e-6, 75e-6, 75e-6)
     contact_tolerance_m: float = 0.3e-3
@@ -299,7 +299,7 @@ class BModeSimulator:
         P_r = p_face[None, :] + s_r[:, None] * ez[None, :]          # (rows, 3)
         P_c = self._x_c[:, None] * ex[None, :]                       # (cols, 3)
         labels = self.phantom.labels_grid(P_r, P_c)
-        if p_face[2] + np.abs(self._x_c).max() * abs(ex[2]) > 0.0:   # some pixels above the surface
+        if P_r[:, 2].max() + np.abs(self._x_c).max() * abs(ex[2]) > 0.0:   # some pixels above the surface
             above = (P_r[:, 2, None] + P_c[None, :, 2]) > 0.0
             labels[above & coupled[None, :]] = self._couplant
         field = self._speckle(P_r, P_c, ey)
@@ -430,6 +430,19 @@ class BModeSimulator:
         db += np.float32(gain - p.reference_db)
         db *= np.float32(255.0 / p.dynamic_range_db)
         return np.clip(db, 0.0, 255.0).astype(np.uint8)
+
+    def elevation_correlation(self, shift_m: float) -> np.ndarray:
+        """Model prediction of the complex-field correlation per row (rows,) between two images whose
+        poses differ by ``shift_m`` along y_I (elevation), in homogeneous tissue.
+
+        With sheet weights w_j and the field's horizontal correlation exp(-d^2 / (4 sigma_h^2)),
+        ``rho(d) = sum_jk w_j w_k exp(-(e_j - e_k - d)^2 / (4 sigma_h^2))``; the intensity correlation
+        coefficient of fully developed speckle is ``|rho|^2``.
+        """
+        w = self._w_jr[:, :, 0].astype(float)
+        lag = self._e_j[:, None] - self._e_j[None, :] - float(shift_m)
+        rho = np.exp(-lag ** 2 / (4 * self._sigma_h ** 2))
+        return np.einsum("jr,jk,kr->r", w, rho, w)
 
     def X_PhImage(self, X_PhI: np.ndarray) -> np.ndarray:
         """Pixel (col, row, 0, 1) -> Ph transform (4, 4), metres, of the image taken at ``X_PhI``."""

@@ -53,3 +53,32 @@ def speckle_size(envelope: np.ndarray, dz: float, dx: float, max_lag: int = 64) 
     axial = fwhm_of_profile(autocovariance_profile(envelope, 0, max_lag), dz)
     lateral = fwhm_of_profile(autocovariance_profile(envelope, 1, max_lag), dx)
     return axial, lateral
+
+
+def speckle_at_focus(preset_name: str, seed: int = 0) -> dict[str, float]:
+    """Speckle SNR and FWHM at the focus of ``preset_name`` on a grid fine enough for the pulse.
+
+    Homogeneous fully developed speckle (``calibration_speckle``), envelope before log compression,
+    a window of +-4 mm around the transmit focus; figures in mm with the pulse/beam predictions.
+    """
+    from sonographer.geometry import ImageGeometry, probe_pose_from_vector
+    from sonographer.imaging.bmode import BModeSimulator
+    from sonographer.imaging.presets import get_preset
+
+    preset = get_preset(preset_name)
+    dz = preset.axial_fwhm_m() / 5
+    geometry = ImageGeometry(depth_m=preset.depth_m, rows=int(round(preset.depth_m / dz)), cols=1024)
+    sim = BModeSimulator("calibration_speckle", preset, geometry=geometry, seed=seed)
+    env = sim.envelope(probe_pose_from_vector(0.005, 0.01, 0.0, 0.0, 0.0, 0.4), 5.0)
+    r0, w = int(preset.focus_m / geometry.dz), int(0.004 / geometry.dz)
+    r0 = min(r0, geometry.rows - w - 1)
+    region = env[r0 - w:r0 + w, 100:-100]
+    region = region / region.mean(axis=1, keepdims=True)
+    axial, lateral = speckle_size(region, geometry.dz, geometry.dx, max_lag=200)
+    pred_ax, pred_lat = preset.axial_fwhm_m(), preset.lateral_fwhm_m(geometry.dz * r0)
+    return {"speckle_snr": envelope_snr(region), "speckle_fwhm_axial_mm": axial * 1e3,
+            "speckle_fwhm_lateral_mm": lateral * 1e3, "predicted_fwhm_axial_mm": pred_ax * 1e3,
+            "predicted_fwhm_lateral_mm": pred_lat * 1e3, "axial_relative_error": axial / pred_ax - 1,
+            "lateral_relative_error": lateral / pred_lat - 1, "grid_rows": geometry.rows,
+            "grid_cols": geometry.cols, "depth_window_mm": [(r0 - w) * geometry.dz * 1e3,
+                                                           (r0 + w) * geometry.dz * 1e3]}
