@@ -92,6 +92,8 @@ class ControllerConfig:
         nullspace_damping: posture damping, N m s/rad.
         joint_limit_margin_deg: joint-limit repulsion starts this far inside each limit, degrees.
         joint_limit_stiffness: repulsion stiffness, N m/rad.
+        inertia_refresh_steps: M^-1, Lambda and the damping are recomputed every this many controller
+            periods (1: every period) and held in between.
     """
 
     translational_stiffness: float = 1000.0
@@ -107,6 +109,7 @@ class ControllerConfig:
     nullspace_damping: float = 2.0
     joint_limit_margin_deg: float = 5.0
     joint_limit_stiffness: float = 100.0
+    inertia_refresh_steps: int = 5
 
 
 @dataclass
@@ -249,6 +252,8 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> Scenario:
         value = getattr(c, key)
         if not (math.isfinite(value) and value >= 0):
             raise bad(f"controller.{key}", f"= {value} must be >= 0")
+    if not 1 <= c.inertia_refresh_steps <= 50:
+        raise bad("controller.inertia_refresh_steps", f"= {c.inertia_refresh_steps} must be in [1, 50]")
     if im.rows < 8 or im.cols < 8:
         raise bad("imaging.rows/cols", "must be at least 8 pixels")
     if im.period_s <= 0:

@@ -4,7 +4,10 @@ The control law (all vectors in W, spatial vectors ordered [rotation; translatio
 imaging-frame origin Io):
 
 - Operational-space inertia ``Lambda = (J M^-1 J^T)^-1`` of frame I, with ``M`` the joint-space mass
-  matrix *including the reflected rotor inertia* (``drake:rotor_inertia * gear_ratio^2``).
+  matrix *including the reflected rotor inertia* (``drake:rotor_inertia * gear_ratio^2``).  ``M^-1``,
+  ``Lambda`` and the damping ``D`` are refreshed every ``inertia_refresh_steps`` periods (default 5,
+  10 ms: they change slowly at probe speeds) and held in discrete state in between; ``J`` is fresh
+  every period.
 - Cartesian impedance ``F_imp = K_sel e - D V`` with ``K = diag(K_r I3, K_t I3)`` (paper: 20 N m/rad,
   1000 N/m), ``e = [log(R_des R^T); p_des - p]`` and damping ``D = zeta (Lambda^1/2 K^1/2 + K^1/2
   Lambda^1/2)`` (critical for ``zeta = 1`` in each decoupled direction).
@@ -164,6 +167,9 @@ class HybridForceImpedanceController(LeafSystem):
         safety_stopped: (1,) 1 once the safety stop has latched, else 0.
         controller_status: (5,) [contacted, force_ref_N, integral_Ns, trip_time_s (-1: none),
             trip_force_N].
+
+    Discrete state groups (in order): torque (7), stopped (1), status (5), nullspace posture q_0 (7),
+    previous desired pose (12), held inertia quantities (122).
     """
 
     def __init__(self, control_plant, probe_frame_name: str = "probe_imaging",
@@ -206,6 +212,9 @@ class HybridForceImpedanceController(LeafSystem):
         self._qnom_index = self.DeclareDiscreteState(n)
         # previous desired pose [p (3); R column-major (9)], to feed forward the desired velocity
         self._prev_index = self.DeclareDiscreteState(12)
+        # held operational-space quantities [age (steps), M^-1 (49), Lambda (36), D (36)], refreshed
+        # every `inertia_refresh_steps` periods (age 0: refresh now)
+        self._inertia_index = self.DeclareDiscreteState(122)
         self.DeclareStateOutputPort("iiwa_torque", self._tau_index)
         self.DeclareStateOutputPort("safety_stopped", self._stop_index)
         self.DeclareStateOutputPort("controller_status", self._status_index)
@@ -283,12 +292,20 @@ class HybridForceImpedanceController(LeafSystem):
             V_des[:3] = rotation_error(R_des, prev[3:].reshape(3, 3, order="F")) / self._period
             V_des[3:] = (X_des.translation() - prev[:3]) / self._period
             V = J @ v - V_des
-            Minv_JT = np.linalg.inv(M) @ J.T
-            # one eigendecomposition of Lambda^-1 gives both Lambda and Lambda^1/2
-            w, U = np.linalg.eigh(J @ Minv_JT + self._eye6_eps)
-            Lambda = (U / w) @ U.T
-            Lambda_sqrt = (U / np.sqrt(w)) @ U.T
-            D = damping_from_inertia_sqrt(Lambda_sqrt, self._K_sqrt, c.damping_ratio)
+            inertia = discrete.get_vector(self._inertia_index).value()
+            age = int(inertia[0])
+            if age <= 0 or age >= c.inertia_refresh_steps:
+                Minv = np.linalg.inv(M)
+                # one eigendecomposition of Lambda^-1 gives both Lambda and Lambda^1/2
+                w, U = np.linalg.eigh(J @ Minv @ J.T + self._eye6_eps)
+                Lambda = (U / w) @ U.T
+                D = damping_from_inertia_sqrt((U / np.sqrt(w)) @ U.T, self._K_sqrt, c.damping_ratio)
+                age = 0
+            else:
+                Minv = inertia[1:50].reshape(7, 7)
+                Lambda = inertia[50:86].reshape(6, 6)
+                D = inertia[86:122].reshape(6, 6)
+            Minv_JT = Minv @ J.T
             n = R_des[:, 2]
             f_meas = -float(n @ wrench[3:])
             F = hybrid_wrench(e, V, D, self._K_diag, n, f_des > 0.0, mem, f_meas, f_des, c, self._period)
@@ -300,6 +317,13 @@ class HybridForceImpedanceController(LeafSystem):
         tau = np.minimum(np.maximum(tau, -self._tau_max), self._tau_max)
 
         if not mem.stopped:
+            if age == 0:
+                inertia_new = np.empty(122)
+                inertia_new[1:50], inertia_new[50:86], inertia_new[86:122] = Minv.ravel(), Lambda.ravel(), D.ravel()
+            else:
+                inertia_new = inertia.copy()
+            inertia_new[0] = age + 1
+            discrete_state.get_mutable_vector(self._inertia_index).SetFromVector(inertia_new)
             prev_out = discrete_state.get_mutable_vector(self._prev_index)
             prev_out.SetFromVector(np.concatenate([X_des.translation(), R_des.reshape(-1, order="F")]))
         discrete_state.get_mutable_vector(self._tau_index).SetFromVector(tau)
