@@ -212,3 +212,26 @@ def test_fan_clipping_limits_what_is_pasted():
 
     vol = compound(seq, config)
     np.testing.assert_array_equal(vol.covered[0], fan_mask(config, 12, 21))
+
+
+def test_plus_config_written_reads_back_as_the_same_compounding_config(tmp_path):
+    from sonographer.tracked.compounding import config_from_plus, plus_settings
+    from sonographer.tracked.plus_config import read_plus_config, write_plus_config
+
+    config = CompoundingConfig(
+        spacing_m=(0.4 * MM, 0.5 * MM, 0.25 * MM), interpolation="nearest", compounding="latest",
+        clip_origin_px=(3, 4), clip_size_px=(100, 80), skip_interval=2, pixel_rejection_threshold=5.0,
+        hole_filling=(HoleFillingElement(type="STICK", stick_length_limit=7, number_of_sticks=2),
+                      HoleFillingElement(type="GAUSSIAN", size=5, stdev=0.75, min_known_ratio=0.25)),
+        fan_angles_deg=(-30.0, 40.0), fan_origin_px=(50.0, 2.0), fan_radius_start_px=10.0, fan_radius_stop_px=90.0)
+    image_to_probe = np.array([[0.1, 0, 0, 5.0], [0, 0.2, 0, -3.0], [0, 0, 1, 0.5], [0, 0, 0, 1]])
+    path = write_plus_config(tmp_path / "PlusDeviceSet_sweep.xml", {("Image", "Probe"): image_to_probe},
+                             plus_settings(config))
+    device_set = read_plus_config(path)
+    np.testing.assert_array_equal(device_set.transform("Image", "Probe"), image_to_probe)
+    back = config_from_plus(device_set)
+    assert back.interpolation == "nearest" and back.compounding == "latest"
+    assert back.clip_origin_px == (3, 4) and back.clip_size_px == (100, 80) and back.skip_interval == 2
+    assert back.hole_filling == config.hole_filling and back.pixel_rejection_threshold == 5.0
+    assert back.fan_angles_deg == (-30.0, 40.0) and back.fan_origin_px == (50.0, 2.0)
+    np.testing.assert_allclose(back.spacing_m, config.spacing_m, rtol=1e-15)

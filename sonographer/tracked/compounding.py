@@ -33,7 +33,8 @@ from typing import Any
 import numpy as np
 
 from sonographer.errors import ConfigError, DataError
-from sonographer.tracked.plus_config import HoleFillingElement, PlusDeviceSet, read_plus_config
+from sonographer.tracked.plus_config import (HoleFillingElement, PlusDeviceSet, VolumeReconstructionSettings,
+                                             read_plus_config)
 from sonographer.tracked.sequence import TrackedSequence
 from sonographer.tracked.volume import Volume
 
@@ -113,6 +114,28 @@ class CompoundingConfig:
             "fan_origin_px": list(self.fan_origin_px), "fan_radius_start_px": self.fan_radius_start_px,
             "fan_radius_stop_px": self.fan_radius_stop_px,
         }
+
+
+def plus_settings(config: CompoundingConfig, image_frame: str = "Image",
+                  reference_frame: str = "Reference") -> VolumeReconstructionSettings:
+    """The PLUS ``VolumeReconstruction`` settings (mm, pixels) equivalent to ``config``."""
+    grid_origin = grid_extent = None
+    if config.output_origin_m is not None:
+        grid_origin = np.asarray(config.output_origin_m) * 1000.0
+        grid_extent = np.array([0, config.output_size[0] - 1, 0, config.output_size[1] - 1,
+                                0, config.output_size[2] - 1])
+    return VolumeReconstructionSettings(
+        output_spacing_mm=np.asarray(config.spacing_m) * 1000.0,
+        clip_rectangle_origin_px=None if config.clip_origin_px is None else np.asarray(config.clip_origin_px),
+        clip_rectangle_size_px=None if config.clip_size_px is None else np.asarray(config.clip_size_px),
+        interpolation=config.interpolation, compounding=config.compounding,
+        fill_holes=bool(config.hole_filling), hole_filling=list(config.hole_filling),
+        output_origin_mm=grid_origin, output_extent=grid_extent, image_frame=image_frame,
+        reference_frame=reference_frame, skip_interval=config.skip_interval,
+        pixel_rejection_threshold=config.pixel_rejection_threshold,
+        fan_angles_deg=None if config.fan_angles_deg is None else np.asarray(config.fan_angles_deg),
+        fan_origin_px=np.asarray(config.fan_origin_px), fan_radius_start_px=config.fan_radius_start_px,
+        fan_radius_stop_px=config.fan_radius_stop_px)
 
 
 def config_from_plus(device_set: PlusDeviceSet | str, **overrides: Any) -> CompoundingConfig:

@@ -240,3 +240,64 @@ def read_plus_config(path: str | Path) -> PlusDeviceSet:
             fan_radius_stop_px=500.0 if radius_stop is None else float(radius_stop[0]),
         )
     return PlusDeviceSet(path=path, transforms=transforms, reconstruction=reconstruction)
+
+
+def _text(values) -> str:
+    from sonographer.tracked.fileio import format_numbers
+
+    return format_numbers(values)
+
+
+def write_plus_config(path: str | Path, transforms: dict[tuple[str, str], np.ndarray] | None = None,
+                      reconstruction: VolumeReconstructionSettings | None = None,
+                      inputs: tuple[str | Path, ...] = ()) -> Path:
+    """Writes a PLUS device-set XML with ``CoordinateDefinitions`` and a ``VolumeReconstruction`` element.
+
+    ``transforms`` map ``(From, To)`` to 4 x 4 matrices in PLUS units (mm; Image in pixels).  The file
+    reads back with :func:`read_plus_config` and is the format PLUS's VolumeReconstructor takes, so
+    PLUS can reconstruct sonographer's recordings with the same settings.  Written atomically.
+    """
+    from sonographer.reporting import atomic_write_bytes, check_output_path
+
+    path = check_output_path(path, inputs)
+    root = ET.Element("PlusConfiguration", version="2.1")
+    definitions = ET.SubElement(root, "CoordinateDefinitions")
+    for (source, target), matrix in (transforms or {}).items():
+        ET.SubElement(definitions, "Transform", From=source, To=target, Matrix=_text(np.asarray(matrix).reshape(16)))
+    if reconstruction is not None:
+        r = reconstruction
+        attributes = {
+            "ImageCoordinateFrame": r.image_frame, "ReferenceCoordinateFrame": r.reference_frame,
+            "OutputSpacing": _text(r.output_spacing_mm),
+            "Interpolation": {v: k for k, v in INTERPOLATIONS.items()}[r.interpolation],
+            "CompoundingMode": {v: k for k, v in COMPOUNDINGS.items()}[r.compounding],
+            "Optimization": "FULL", "NumberOfThreads": "1", "FillHoles": "ON" if r.fill_holes else "OFF",
+        }
+        if r.clip_rectangle_origin_px is not None and r.clip_rectangle_size_px is not None:
+            attributes["ClipRectangleOrigin"] = _text(r.clip_rectangle_origin_px)
+            attributes["ClipRectangleSize"] = _text(r.clip_rectangle_size_px)
+        if r.output_origin_mm is not None and r.output_extent is not None:
+            attributes["OutputOrigin"] = _text(r.output_origin_mm)
+            attributes["OutputExtent"] = _text(r.output_extent)
+        if r.skip_interval != 1:
+            attributes["SkipInterval"] = str(int(r.skip_interval))
+        if r.pixel_rejection_threshold is not None:
+            attributes["PixelRejectionThreshold"] = _text([r.pixel_rejection_threshold])
+        if r.fan_angles_deg is not None:
+            attributes.update({"FanAnglesDeg": _text(r.fan_angles_deg), "FanOriginPixel": _text(r.fan_origin_px),
+                               "FanRadiusStartPixel": _text([r.fan_radius_start_px]),
+                               "FanRadiusStopPixel": _text([r.fan_radius_stop_px])})
+        element = ET.SubElement(root, "VolumeReconstruction", attributes)
+        if r.fill_holes:
+            holes = ET.SubElement(element, "HoleFilling")
+            for item in r.hole_filling:
+                if item.type == "STICK":
+                    ET.SubElement(holes, "HoleFillingElement", Type="STICK",
+                                  StickLengthLimit=str(item.stick_length_limit),
+                                  NumberOfSticksToUse=str(item.number_of_sticks))
+                else:
+                    extra = {"Stdev": _text([item.stdev])} if item.type.startswith("GAUSSIAN") else {}
+                    ET.SubElement(holes, "HoleFillingElement", Type=item.type, Size=str(item.size),
+                                  MinimumKnownVoxelsRatio=_text([item.min_known_ratio]), **extra)
+    ET.indent(root)
+    return atomic_write_bytes(path, ET.tostring(root, encoding="utf-8", xml_declaration=False) + b"\n")
