@@ -259,7 +259,7 @@ def _fixed_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 class _State:
     """Running compounding state over the flattened grid (PLUS's volume and accumulation buffer)."""
 
-    out: np.ndarray          # uint8 values (int64 while compounding)
+    out: np.ndarray          # voxel values (uint8; int64 for linear mean)
     acc: np.ndarray          # PLUS accumulation buffer (0..65535)
     hit: np.ndarray          # bool: any pixel landed here (weight >= 0.125 for maximum/latest)
     last: np.ndarray         # latest: sequence number of the last contribution per voxel (-1: none)
@@ -375,7 +375,11 @@ def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: ra
     nx, ny, nz = grid
     c = np.arange(cols.start, cols.stop, dtype=np.int32)
     r = np.arange(rows.start, rows.stop, dtype=np.int32)
-    A = A_fixed.astype(np.int32)
+    # PLUS's fixed type is 32-bit; use 64-bit where a far-off frame or a huge grid could overflow it.
+    reach = np.abs(A_fixed[:, 3]) + abs(rows.stop) * np.abs(A_fixed[:, 1]) + abs(cols.stop) * np.abs(A_fixed[:, 0])
+    A = A_fixed.astype(np.int32 if reach.max() < 2**30 else np.int64)
+    if A.dtype == np.int64:
+        c, r = c.astype(np.int64), r.astype(np.int64)
     # P[axis, row, col] = origin + row * yAxis + col * xAxis (exact integer arithmetic, like PLUS).
     P = (A[:, 3, None, None] + r[None, :, None] * A[:, 1, None, None]) + c[None, None, :] * A[:, 0, None, None]
     P = P.reshape(3, -1)
@@ -455,10 +459,7 @@ def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: ra
         vox = base_vox[index] + offset
         state.stats["contributions"] += int(index.size)
         state.hit[vox] = True
-        if config.compounding == "maximum":
-            np.maximum.at(state.out, vox, values[index])
-        else:
-            np.maximum.at(state.last, vox, frame_offset + index * 8 + order)
+        np.maximum.at(state.last, vox, frame_offset + index * 8 + order)
     if config.compounding == "latest":
         changed = np.flatnonzero(state.last >= frame_offset)
         state.out[changed] = values[(state.last[changed] - frame_offset) // 8]
