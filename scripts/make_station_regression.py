@@ -43,7 +43,9 @@ def main() -> None:
     result = RunPress(load_scenario(), PRESS_SLIDE)
     data = {"command": "python scripts/make_station_regression.py",
             "options": PRESS_SLIDE.__dict__,
-            "tolerances": {"contact_force_N": 0.05, "position_m": 5e-5, "angle_rad": 2e-4},
+            "tolerances": {"contact_force_N": 5e-3, "position_m": 1e-5, "angle_rad": 1e-4},
+            "tolerance_note": "runs are bit-identical on one machine; these bounds allow for other CPUs and BLAS "
+                              "builds and are about 100x a 10 ms change of the inertia refresh period",
             "samples": sample(result, REGRESSION_TIMES_S)}
     out = ROOT / "tests" / "data" / "station_press_regression.json"
     out.write_text(json.dumps(data, indent=2) + "\n")
