@@ -235,3 +235,23 @@ def test_plus_config_written_reads_back_as_the_same_compounding_config(tmp_path)
     assert back.hole_filling == config.hole_filling and back.pixel_rejection_threshold == 5.0
     assert back.fan_angles_deg == (-30.0, 40.0) and back.fan_origin_px == (50.0, 2.0)
     np.testing.assert_allclose(back.spacing_m, config.spacing_m, rtol=1e-15)
+
+
+def test_compounded_sweep_resliced_at_a_frame_pose_gives_that_frame_back():
+    """Interface check with the imaging slicer: same pixel convention (sonographer.geometry) both ways."""
+    from sonographer.geometry import ImageGeometry, probe_pose_from_vector
+    from sonographer.imaging.slicing import slice_volume
+
+    geometry = ImageGeometry(width_m=0.03, depth_m=0.02, rows=40, cols=60)
+    centres = geometry.pixel_centers_I()
+    # A smooth pattern in the imaging plane: splatting then reslicing blurs it by well under a grey level.
+    pattern = 120 + 80 * np.sin(centres[..., 0] / 0.004) * np.cos(centres[..., 2] / 0.006)
+    poses = np.stack([probe_pose_from_vector(0.001, -0.004 + 0.0004 * k, 0.0, rz=0.3) for k in range(21)])
+    frames = np.stack([np.rint(pattern).astype(np.uint8)] * len(poses))
+    seq = TrackedSequence.from_probe_poses(frames, poses, geometry, timestamps_s=0.05 * np.arange(len(poses)))
+    vol = compound(seq, CompoundingConfig(spacing_m=(0.3 * MM,) * 3, interpolation="linear", compounding="mean"))
+    resliced = slice_volume(vol, poses[10], geometry)
+    inner = (slice(4, -4), slice(4, -4))                   # away from the swept region's edges
+    difference = np.abs(resliced[inner] - frames[10][inner].astype(float))
+    # (measured: median 0.09, 95th percentile 0.7; shifting the slice by 1.5 mm gives a median of 9.8)
+    assert np.median(difference) <= 0.5 and np.percentile(difference, 95) <= 2.0
