@@ -172,14 +172,14 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=round(end, 1), desc="press", leave=False,
+        bar = tqdm(total=end, desc="press", leave=False,
                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
     state = {"last": 0.0, "trip": None}
 
     def monitor(root_context):
         t = root_context.get_time()
         if bar is not None and t - state["last"] >= 0.1:
-            bar.update(t - state["last"])
+            bar.update(min(t, end) - bar.n)
             state["last"] = t
         if state["trip"] is None:
             if stop_port.Eval(station_context)[0] > 0.5:
