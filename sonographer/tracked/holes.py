@@ -50,9 +50,9 @@ def _truncate(values: np.ndarray, dtype: np.dtype) -> np.ndarray:
 
 
 def _first_known(known_p: np.ndarray, pad: int, direction: np.ndarray, max_steps: int,
-                 shape: tuple[int, int, int]) -> np.ndarray:
-    """Steps (1 .. max_steps; 0: none) from each voxel to the first known voxel along ``direction``."""
-    steps = np.zeros(shape, dtype=np.int8)
+                 shape: tuple[int, int, int], not_found: int) -> np.ndarray:
+    """Steps (1 .. max_steps; ``not_found``: none) from each voxel to the first known voxel along ``direction``."""
+    steps = np.full(shape, not_found, dtype=np.int8 if 2 * not_found < 128 else np.int16)
     for j in range(max_steps, 0, -1):                   # nearer hits overwrite farther ones
         np.copyto(steps, j, where=_shift(known_p, pad, tuple(j * direction), shape))
     return steps
@@ -77,9 +77,11 @@ def _stick(data: np.ndarray, known: np.ndarray, holes: np.ndarray, element: Hole
     steps = []
     any_good = np.zeros(shape, dtype=bool)
     for d in STICK_DIRECTIONS:
-        fwd = _first_known(known_p, pad, d, limit - 1, shape)       # j <= L - 1
-        rvs = _first_known(known_p, pad, -d, limit - 2, shape)      # j <= L - 1 - fwd (fwd >= 1)
-        good = sub_holes & (fwd > 0) & (rvs > 0) & (rvs.astype(np.int16) + fwd + 1 <= limit)
+        # 'Not found' counts L steps, so a sum <= L - 1 means both ends found and fwd + rvs + 1 <= L.
+        fwd = _first_known(known_p, pad, d, limit - 1, shape, limit)       # j <= L - 1
+        rvs = _first_known(known_p, pad, -d, limit - 2, shape, limit)      # j <= L - 1 - fwd (fwd >= 1)
+        good = fwd + rvs <= limit - 1
+        good &= sub_holes
         any_good |= good
         steps.append((good, fwd, rvs))
     where = np.nonzero(any_good)
@@ -88,19 +90,20 @@ def _stick(data: np.ndarray, known: np.ndarray, holes: np.ndarray, element: Hole
     weights = np.zeros((n_dir, flat.size))
     values = np.zeros((n_dir, flat.size))
     for i, (d, (good, fwd, rvs)) in enumerate(zip(STICK_DIRECTIONS, steps)):
-        g = good.ravel()[flat_sub]
-        f = fwd.ravel()[flat_sub].astype(np.int64)
-        r = rvs.ravel()[flat_sub].astype(np.int64)
+        sel = np.flatnonzero(good.ravel()[flat_sub])                # candidates with a good stick i
+        at = flat_sub[sel]
+        f = fwd.ravel()[at].astype(np.int64)
+        r = rvs.ravel()[at].astype(np.int64)
         step = int(np.dot(d, strides))
-        fwd_val = data_flat[flat + f * step].astype(float)
-        rvs_val = data_flat[flat - r * step].astype(float)
+        fwd_val = data_flat[flat[sel] + f * step].astype(float)
+        rvs_val = data_flat[flat[sel] - r * step].astype(float)
         total = (f + r + 1).astype(float)
         weight_fwd = (r + 1) / total
         weight_rvs = 1.0 - weight_fwd
         real_distance = total * np.sqrt(float(np.dot(d, d)))
-        weights[i] = np.where(g, 1.0 / real_distance, 0.0)
+        weights[i, sel] = 1.0 / real_distance
         # PLUS stores each stick's value in the volume's type (truncation).
-        values[i] = np.where(g, np.trunc(weight_rvs * rvs_val + weight_fwd * fwd_val), 0.0)
+        values[i, sel] = np.trunc(weight_rvs * rvs_val + weight_fwd * fwd_val)
     sum_wv, sum_w = _combine_sticks(weights, values, int(element.number_of_sticks))
     ok = np.flatnonzero(sum_w != 0)
     offset = [b.start for b in box]
