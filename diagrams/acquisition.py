@@ -190,8 +190,6 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
         from sonographer.systems.acquisition_visualizer import AcquisitionVisualizer
         visualizer = builder.AddNamedSystem("visualizer", AcquisitionVisualizer(
             meshcat, path_W, live_geometry, publish_period_s=scenario.visualization.publish_period_s))
-        c(station.GetOutputPort("bmode_image"), visualizer.GetInputPort("bmode_image"))
-        c(station.GetOutputPort("X_WI"), visualizer.GetInputPort("X_WI"))
         c(planner.GetOutputPort("coarse_ready"), visualizer.GetInputPort("coarse_ready"))
         c(planner.GetOutputPort("coarse_result"), visualizer.GetInputPort("coarse_result"))
 
@@ -349,3 +347,70 @@ def _offset_report(o: np.ndarray | None) -> dict[str, float] | None:
     if o is None:
         return None
     return {"dx_mm": o[0] * 1e3, "dy_mm": o[1] * 1e3, "drz_deg": math.degrees(o[2]), "drx_deg": math.degrees(o[3])}
+
+
+@dataclass(frozen=True)
+class ScanTrialSettings:
+    """What every trial of ``sonographer experiment`` shares (picklable, for worker processes).
+
+    Attributes:
+        scenario: scenario name or path (its phantom placement gives the rotation point).
+        models: anatomy -> checkpoint path ("" = the shipped model of that anatomy).
+        strategy: fine-search strategy, or "" for the scenario's.
+        max_sim_time_s: a trial that has not finished by then fails.
+    """
+
+    scenario: str = "default"
+    models: tuple[tuple[str, str], ...] = ()
+    strategy: str = ""
+    max_sim_time_s: float = 900.0
+
+
+_SCORERS: dict[str, Any] = {}
+
+
+def _trial_scorer(kind: str, settings: ScanTrialSettings):
+    from sonographer.models.scoring import RewardScorer, default_checkpoint
+
+    path = dict(settings.models).get(kind) or str(default_checkpoint(kind))
+    if path not in _SCORERS:  # one load per worker process
+        _SCORERS[path] = RewardScorer.from_checkpoint(path)
+    return _SCORERS[path]
+
+
+def scan_trial(settings: ScanTrialSettings, spec) -> dict[str, Any]:
+    """One experiment trial: the scenario with ``spec``'s phantom, rotation, seed and start pose.
+
+    The phantom is rotated by ``spec.phantom_yaw_deg`` about its placement point; organs use the
+    "exvivo" imaging preset and vessels "vascular"; the live image size follows the reward model.
+    Returns the trial's ``e_d_mm``, ``e_r_deg``, ``max_force_N``, ``fine_moves``, ``n_coarse_images``,
+    ``coarse_plan_s`` and its status.
+    """
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.scenario import load_scenario
+
+    from .station import phantom_pose_in_world
+
+    scenario = load_scenario(settings.scenario)
+    phantom = get_phantom(spec.anatomy)
+    scorer = _trial_scorer(phantom.kind, settings)
+    rows, cols = scorer.image_shape
+    scenario = dataclasses.replace(
+        scenario, random_seed=spec.seed,
+        phantom=dataclasses.replace(scenario.phantom, name=spec.anatomy, yaw_deg=spec.phantom_yaw_deg),
+        imaging=dataclasses.replace(scenario.imaging, seed=spec.seed % (2 ** 31), rows=rows, cols=cols,
+                                    preset="vascular" if phantom.kind == "vessel" else "exvivo"))
+    if settings.strategy:
+        scenario = dataclasses.replace(scenario, fine_search=dataclasses.replace(scenario.fine_search,
+                                                                                 strategy=settings.strategy))
+    X_WPh = phantom_pose_in_world(scenario)
+    X_start = default_start_pose(X_WPh, spec.start_offset_m, spec.start_yaw_rad)
+    result = RunScan(scenario, scorer, X_WI_start=X_start, progress=False, video_period_s=None,
+                     max_sim_time_s=settings.max_sim_time_s)
+    r = result.report
+    keys = ("status", "failure", "e_d_mm", "e_r_deg", "e_3d_mm", "coarse_e_d_mm", "coarse_e_r_deg", "max_force_N",
+            "fine_moves", "n_coarse_images", "coarse_plan_s", "sim_time_s", "total_wall_s")
+    out = {k: r.get(k) for k in keys}
+    if r["status"] != "done":
+        out["error"] = f"scan failed: {r['failure']}"
+    return out

@@ -1,10 +1,8 @@
-"""Meshcat drawing of the acquisition loop: sweep path, candidate poses coloured by reward, the chosen
-plane and the live B-mode image on the probe's imaging plane.
+"""Meshcat drawing of the acquisition loop: the sweep path, the candidate poses coloured by reward and
+the chosen plane.  (The live B-mode image on the probe plane is drawn by the station's
+UsImageSynthesizer when the station gets the Meshcat.)
 
-Publish-only (no state): what it draws lives in Meshcat under ``/acquisition``.  The live image is a
-vertex-coloured triangle mesh on the imaging plane (down-sampled to ``image_grid`` vertices a side);
-Meshcat recordings keep transforms only, so the image is not animated in an HTML replay (the B-mode
-video of ``sonographer scan`` has it).
+Publish-only (no state): what it draws lives in Meshcat under ``/acquisition``.
 """
 
 from __future__ import annotations
@@ -31,25 +29,6 @@ def reward_colors(values: np.ndarray) -> np.ndarray:
     return (blue[:, None] * (1 - s) + yellow[:, None] * s)
 
 
-def image_plane_mesh(X_WI: np.ndarray, geometry: ImageGeometry, image: np.ndarray, grid: int = 40):
-    """Vertices (3, grid^2) in W, triangles (3, 2 (grid-1)^2) and vertex colours (3, grid^2) of an image
-    drawn on its imaging plane."""
-    rows, cols = image.shape
-    r = np.linspace(0, rows - 1, grid)
-    cidx = np.linspace(0, cols - 1, grid)
-    grey = image[np.rint(r).astype(int)][:, np.rint(cidx).astype(int)].astype(float) / 255.0
-    x = (cidx + 0.5) * geometry.dx - geometry.width_m / 2
-    z = (r + 0.5) * geometry.dz
-    Xg, Zg = np.meshgrid(x, z)
-    p_I = np.stack([Xg.ravel(), np.zeros(Xg.size), Zg.ravel()])
-    p_W = X_WI[:3, :3] @ p_I + X_WI[:3, 3:4]
-    idx = np.arange(grid * grid).reshape(grid, grid)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
-    faces = np.concatenate([np.stack([a, b, d]), np.stack([a, d, c])], axis=1)
-    colors = np.repeat(grey.ravel()[None, :], 3, axis=0)
-    return p_W, faces.astype(np.int32), colors
-
-
 class AcquisitionVisualizer(LeafSystem):
     """Draws the acquisition into Meshcat.
 
@@ -57,16 +36,14 @@ class AcquisitionVisualizer(LeafSystem):
 
         name: AcquisitionVisualizer
         input_ports:
-        - bmode_image    # abstract np.uint8 (rows, cols)
-        - X_WI           # abstract RigidTransform
         - coarse_ready   # (1,)
         - coarse_result  # abstract CoarseResult (or None)
 
     Args:
         meshcat: the Meshcat instance.
         path_W: the sweep path (drawn as a line at the surface).
-        geometry: live image geometry (for the plane).
-        publish_period_s: how often the live image is redrawn, s.
+        geometry: live image geometry (for the chosen plane's size).
+        publish_period_s: how often the planner's readiness is checked, s.
         n_candidates: how many of the best candidate (x, y) positions to draw.
     """
 
@@ -75,8 +52,6 @@ class AcquisitionVisualizer(LeafSystem):
         super().__init__()
         self._meshcat, self._path, self._geometry, self._n = meshcat, path_W, geometry, n_candidates
         self._drawn_plan = False
-        self.DeclareAbstractInputPort("bmode_image", AbstractValue.Make(np.zeros((1, 1), np.uint8)))
-        self.DeclareAbstractInputPort("X_WI", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorInputPort("coarse_ready", 1)
         self.DeclareAbstractInputPort("coarse_result", AbstractValue.Make(None))
         self.DeclarePeriodicPublishEvent(max(publish_period_s, 0.1), 0.0, self._publish)
@@ -88,11 +63,6 @@ class AcquisitionVisualizer(LeafSystem):
         self._drawn_plan = False
 
     def _publish(self, context) -> None:
-        image = np.asarray(self.GetInputPort("bmode_image").Eval(context))
-        X_WI = self.GetInputPort("X_WI").Eval(context).GetAsMatrix4()
-        if image.ndim == 2 and image.shape[0] > 1:
-            v, f, col = image_plane_mesh(X_WI, self._geometry, image)
-            self._meshcat.SetTriangleColorMesh(f"{PREFIX}/live_bmode", v, f, col)
         if not self._drawn_plan and self.GetInputPort("coarse_ready").Eval(context)[0] > 0.5:
             self._draw_plan(context)
             self._drawn_plan = True

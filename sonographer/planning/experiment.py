@@ -224,7 +224,7 @@ def summarize(results: list[dict[str, Any]], config: ExperimentConfig) -> dict[s
     (anatomy, rotation) group, and over everything."""
     def block(rows: list[dict[str, Any]]) -> dict[str, Any]:
         ok = [r for r in rows if not r.get("error") and r.get("e_d_mm") is not None]
-        forces = [r["max_force_N"] for r in ok if r.get("max_force_N") is not None]
+        forces = [r["max_force_N"] for r in rows if r.get("max_force_N") is not None]  # failed runs too
         out = {"n": len(rows), "n_failed_to_run": len(rows) - len(ok),
                "success_rate": (sum(trial_succeeded(r, config) for r in rows) / len(rows)) if rows else None,
                "e_d_mm": _stats(np.array([r["e_d_mm"] for r in ok], float)),

@@ -1,0 +1,97 @@
+"""``sonographer experiment``: anatomies x phantom rotations x trials of the full acquisition loop.
+
+Examples::
+
+    sonographer experiment --trials 1 --rotations 0 --anatomies vessel_seen       # one quick trial
+    sonographer experiment --trials 5 --processes 2 --report exp.json --plot exp.png
+    sonographer experiment --trials 10 --ray auto                                  # on a Ray cluster
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(subparsers) -> None:
+    """Adds ``sonographer experiment``."""
+    parser = subparsers.add_parser(
+        "experiment", help="repeat the acquisition over anatomies, phantom rotations and trials; statistics",
+        description="Run the full scan (sweep, coarse plan, fine search) for every anatomy x phantom rotation "
+                    "x trial, with random start poses and seeds, in parallel processes or on Ray; report "
+                    "mean +- std, worst case and success rate, and plot the errors like the paper's figure.")
+    parser.add_argument("--scenario", default="default", help="scenario name or YAML path (default: default)")
+    parser.add_argument("--anatomies", nargs="+", default=["vessel_seen", "kidney_seen", "heart_seen"],
+                        help="phantom names (default: vessel_seen kidney_seen heart_seen)")
+    parser.add_argument("--rotations", nargs="+", type=float, default=[0.0, 30.0, 60.0, 90.0],
+                        help="phantom rotations about the vertical, degrees (default: 0 30 60 90)")
+    parser.add_argument("--trials", type=int, default=5, help="trials per anatomy and rotation (default 5)")
+    parser.add_argument("--seed", type=int, default=0, help="experiment seed (default 0)")
+    parser.add_argument("--strategy", default=None, choices=("grid", "pattern", "golden"),
+                        help="fine-search strategy (default: the scenario's)")
+    parser.add_argument("--model", action="append", default=[], metavar="ANATOMY=CKPT",
+                        help="reward checkpoint for an anatomy kind (vessel, kidney, heart); repeatable")
+    parser.add_argument("--processes", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="run the trials on a Ray cluster at ADDRESS ('local' starts one; needs the ray extra)")
+    parser.add_argument("--max-sim-s", type=float, default=900.0,
+                        help="a trial not finished after this much simulated time fails (default 900)")
+    parser.add_argument("--report", default="experiment.json", help="JSON report (default experiment.json)")
+    parser.add_argument("--plot", default=None, metavar="PNG", help="error figure (default: next to the report)")
+    parser.set_defaults(func=run_experiment_command)
+
+
+def run_experiment_command(args: argparse.Namespace) -> int:
+    import functools
+    from pathlib import Path
+
+    from sonographer.diagrams.acquisition import ScanTrialSettings, scan_trial
+    from sonographer.errors import SonographerError
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.planning.experiment import ExperimentConfig, plot_errors, run_experiment
+    from sonographer.reporting import check_output_path, write_json_report
+    from sonographer.scenario import load_scenario, resolve_scenario_path
+
+    load_scenario(args.scenario)  # fail early on a bad scenario
+    for name in args.anatomies:
+        get_phantom(name)  # fail early on an unknown phantom
+    models = []
+    for item in args.model:
+        kind, sep, path = item.partition("=")
+        if not sep or not path:
+            raise SonographerError(f"--model {item!r}: use ANATOMY=CKPT, e.g. vessel=my.pt")
+        if not Path(path).is_file():
+            raise SonographerError(f"--model {item!r}: checkpoint {path} not found")
+        models.append((kind, path))
+    report_path = check_output_path(args.report, [resolve_scenario_path(args.scenario)] + [m[1] for m in models])
+    plot_path = Path(args.plot) if args.plot else report_path.with_suffix(".png")
+    config = ExperimentConfig(anatomies=list(args.anatomies), rotations_deg=list(args.rotations), trials=args.trials,
+                              seed=args.seed, processes=args.processes, ray_address=args.ray)
+    settings = ScanTrialSettings(scenario=str(args.scenario), models=tuple(models), strategy=args.strategy or "",
+                                 max_sim_time_s=args.max_sim_s)
+    out = run_experiment(config, functools.partial(scan_trial, settings), progress=True)
+    out["settings"] = {"scenario": settings.scenario, "models": dict(models), "strategy": settings.strategy or None}
+    plot_errors(out["trials"], plot_path, title=f"{args.trials} trial(s) per anatomy and rotation")
+    out["plot"] = str(plot_path)
+    write_json_report(report_path, out)
+    print(format_experiment_summary(out["summary"]))
+    print(f"experiment: wrote {report_path} and {plot_path}", file=sys.stderr)
+    return 0
+
+
+def _ms(stats: dict, unit: str) -> str:
+    if stats["mean"] is None:
+        return "n/a"
+    return f"{stats['mean']:.2f} +- {stats['std']:.2f} {unit} (worst {stats['worst']:.2f})"
+
+
+def format_experiment_summary(summary: dict) -> str:
+    """One line per anatomy and one overall."""
+    lines = []
+    for name, s in summary["anatomies"].items():
+        lines.append(f"{name}: position {_ms(s['e_d_mm'], 'mm')}, rotation {_ms(s['e_r_deg'], 'deg')}, "
+                     f"success {s['success_rate']:.0%} of {s['n']}, max force "
+                     f"{'n/a' if s['max_force_N'] is None else format(s['max_force_N'], '.1f')} N")
+    o = summary["overall"]
+    lines.append(f"overall: success {o['success_rate']:.0%} of {o['n']} ({o['n_failed_to_run']} failed to run)")
+    return "\n".join(lines)

@@ -1,0 +1,195 @@
+"""``sonographer scan``: the whole autonomous acquisition; ``sonographer bench plan``: coarse-planner speed.
+
+Examples::
+
+    sonographer scan                                   # default vessel phantom, shipped reward model
+    sonographer scan --scenario my.yaml --model ckpt.pt --report scan.json
+    sonographer scan --strategy grid                   # the paper's 625-move fine search
+    sonographer scan --html scan.html --meshcat        # replay page / live view
+    sonographer bench plan --report bench_plan.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    """Adds ``sonographer scan``."""
+    parser = subparsers.add_parser(
+        "scan", help="autonomous acquisition: sweep, compound, coarse plan, fine search, report",
+        description="Sweep the region of interest under force control, compound the sweep into a volume, "
+                    "plan the coarse pose on virtual slices scored by the reward model, approach it and "
+                    "fine-search the live image reward; print e_d, e_r and the timings and write the report, "
+                    "the compounded volume and a B-mode video of the run.")
+    parser.add_argument("--scenario", default="default", help="built-in scenario name or YAML path (default: default)")
+    parser.add_argument("--model", default=None, metavar="CKPT",
+                        help="reward checkpoint (default: the shipped model for the phantom's anatomy)")
+    parser.add_argument("--strategy", default=None, choices=("grid", "pattern", "golden"),
+                        help="fine-search strategy (default: the scenario's fine_search.strategy)")
+    parser.add_argument("--out", default="scan_output", metavar="DIR",
+                        help="folder for the volume (volume.nrrd), the B-mode video (bmode.mp4) and, without "
+                             "--report, report.json (default: scan_output)")
+    parser.add_argument("--report", default=None, help="write the JSON report here (default: DIR/report.json)")
+    parser.add_argument("--meshcat", action="store_true",
+                        help="serve a live Meshcat view on localhost and run at real-time speed")
+    parser.add_argument("--html", default=None, metavar="PATH", help="write a self-contained HTML replay")
+    parser.add_argument("--seed", type=int, default=None, help="override the scenario's random_seed (speckle)")
+    parser.set_defaults(func=run_scan_command)
+
+
+def register_bench(bench_subparsers) -> None:
+    """Adds ``sonographer bench plan``."""
+    parser = bench_subparsers.add_parser(
+        "plan", help="coarse planner on a default volume: slice and reward ms per image, plan time, images")
+    parser.add_argument("--model", default=None, metavar="CKPT", help="reward checkpoint (default: shipped vessel)")
+    parser.add_argument("--phantom", default="vessel_seen", help="phantom of the default volume (default vessel_seen)")
+    parser.add_argument("--report", default=None, help="write the JSON report here")
+    parser.set_defaults(func=run_bench_plan)
+
+
+def load_scorer(model: str | None, anatomy: str):
+    """The RewardScorer of ``model`` or the shipped checkpoint for ``anatomy``."""
+    from sonographer.models.scoring import RewardScorer, default_checkpoint
+
+    path = Path(model) if model else default_checkpoint(anatomy)
+    return RewardScorer.from_checkpoint(path), path
+
+
+def scan_scenario(args):
+    """The scenario of the command line, with its overrides applied."""
+    from sonographer.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if getattr(args, "strategy", None):
+        scenario.fine_search.strategy = args.strategy
+    if getattr(args, "seed", None) is not None:
+        scenario.random_seed = args.seed
+        scenario.imaging.seed = args.seed
+    return scenario
+
+
+def write_video(frames, path: Path, fps: float) -> Path:
+    """Writes uint8 frames (N, rows, cols) as an mp4 (OpenCV ``mp4v``) atomically; returns the path."""
+    import os
+    import tempfile
+
+    import cv2
+    import numpy as np
+
+    from sonographer.errors import SonographerError
+
+    frames = np.asarray(frames)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".mp4", dir=path.parent)
+    os.close(fd)
+    try:
+        writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (frames.shape[2], frames.shape[1]),
+                                 True)
+        if not writer.isOpened():
+            raise SonographerError(f"cannot write video {path}")
+        for frame in frames:
+            writer.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
+        writer.release()
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return path
+
+
+def run_scan_command(args: argparse.Namespace) -> int:
+    import torch
+
+    torch.set_num_threads(1)
+    from sonographer.diagrams.acquisition import RunScan
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.reporting import atomic_write_bytes, check_output_path, write_json_report
+    from sonographer.scenario import resolve_scenario_path
+    from sonographer.tracked.volume import write_volume
+
+    scenario = scan_scenario(args)
+    phantom = get_phantom(scenario.phantom.name)
+    scorer, model_path = load_scorer(args.model, phantom.kind)
+    inputs = [resolve_scenario_path(args.scenario), model_path]
+    out = Path(args.out)
+    report_path = check_output_path(args.report or out / "report.json", inputs)
+    volume_path = check_output_path(out / "volume.nrrd", inputs)
+    video_path = check_output_path(out / "bmode.mp4", inputs)
+    if args.html:
+        check_output_path(args.html, inputs)
+    meshcat = None
+    if args.meshcat or args.html:
+        from pydrake.geometry import Meshcat, MeshcatParams
+
+        meshcat = Meshcat(MeshcatParams(host="localhost"))
+        if args.meshcat:
+            print(f"scan: Meshcat at {meshcat.web_url()}", file=sys.stderr)
+        if args.html:
+            meshcat.StartRecording(frames_per_second=1.0 / scenario.visualization.publish_period_s,
+                                   set_visualizations_while_recording=bool(args.meshcat))
+    result = RunScan(scenario, scorer, meshcat, progress=True, realtime=args.meshcat)
+    report = dict(result.report)
+    report["scenario"] = str(resolve_scenario_path(args.scenario))
+    report["model"] = str(model_path)
+    if result.volume is not None:
+        write_volume(result.volume, volume_path)
+        report["volume"] = str(volume_path)
+    if result.video is not None and len(result.video):
+        period = float(scenario.visualization.publish_period_s)
+        times = result.video.timestamps_s
+        fps = 1.0 / float(times[1] - times[0]) if len(times) > 1 else 1.0 / period
+        write_video(result.video.frames, video_path, fps)
+        report["video"] = str(video_path)
+    if meshcat is not None and args.html:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        atomic_write_bytes(args.html, meshcat.StaticHtml().encode())
+        report["html"] = str(args.html)
+    write_json_report(report_path, report)
+    print(format_scan_summary(report))
+    print(f"scan: wrote {report_path}", file=sys.stderr)
+    if report["status"] != "done":
+        print(f"sonographer: scan failed: {report['failure']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _fmt(value, spec: str) -> str:
+    return "n/a" if value is None or (isinstance(value, float) and not math.isfinite(value)) else format(value, spec)
+
+
+def format_scan_summary(r: dict) -> str:
+    """The few lines ``sonographer scan`` prints."""
+    kind = "e_d" if r.get("target_kind") == "line" else "position error"
+    rot = "e_r" if r.get("target_kind") == "line" else "rotation error"
+    lines = [
+        f"phantom {r['phantom']} ({r['anatomy']}), status {r['status']}",
+        f"{kind} = {_fmt(r.get('e_d_mm'), '.2f')} mm, {rot} = {_fmt(r.get('e_r_deg'), '.2f')} deg "
+        f"(coarse: {_fmt(r.get('coarse_e_d_mm'), '.2f')} mm, {_fmt(r.get('coarse_e_r_deg'), '.2f')} deg)",
+        f"max force {_fmt(r.get('max_force_N'), '.1f')} N; sweep {r.get('sweep_frames')} frames; "
+        f"coarse plan {_fmt(r.get('coarse_plan_s'), '.1f')} s over {r.get('n_coarse_images')} images "
+        f"({_fmt(r.get('coarse_slice_ms_per_image'), '.2f')} + {_fmt(r.get('coarse_reward_ms_per_image'), '.2f')} ms/image); "
+        f"fine search {r.get('fine_strategy')}: {r.get('fine_moves')} moves",
+        f"total {_fmt(r.get('total_wall_s'), '.1f')} s wall for {_fmt(r.get('sim_time_s'), '.1f')} s simulated",
+    ]
+    return "\n".join(lines)
+
+
+def run_bench_plan(args: argparse.Namespace) -> int:
+    import torch
+
+    torch.set_num_threads(1)
+    from sonographer.planning.bench import bench_plan
+    from sonographer.reporting import write_json_report
+
+    report = bench_plan(args.model, args.phantom, progress=True)
+    for key in ("slice_ms_per_image", "reward_ms_per_image", "plan_ms_per_image", "coarse_plan_s", "n_images",
+                "speedup_vs_paper"):
+        print(f"{key}: {report[key]:.3f}" if isinstance(report[key], float) else f"{key}: {report[key]}")
+    if args.report:
+        write_json_report(args.report, report)
+        print(f"bench plan: wrote {args.report}", file=sys.stderr)
+    return 0
