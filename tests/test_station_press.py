@@ -60,6 +60,12 @@ def test_slide_40mm_at_10mm_per_s_keeps_force_pose_and_tilt(press_slide):
     assert np.median(speed) == pytest.approx(0.010, rel=0.03)
 
 
+def test_simulation_runs_faster_than_real_time_in_cpu_time(press_slide):
+    # Wall-clock speed depends on what else runs on the machine; the CPU time of this process is the
+    # figure the design controls (bench: `sonographer bench station`).
+    assert press_slide.report["cpu_real_time_factor"] >= 1.0
+
+
 def test_joint_limits_respected(press_slide):
     from sonographer.diagrams.station import MakeControlPlant
 
@@ -103,11 +109,14 @@ def test_fault_trips_stop_bounds_peak_and_relieves(fixture, request):
     assert speed.max() < 1e-3
 
 
-@pytest.mark.parametrize("yaw_deg", [30.0, 60.0, 90.0])
-def test_press_works_with_phantom_rotated(yaw_deg):
-    scenario = load_scenario()
-    scenario.phantom.yaw_deg = yaw_deg
-    result = RunPress(scenario, PressOptions(force_N=5.0, duration_s=2.2))
+@pytest.mark.parametrize("yaw_deg", [0.0, 30.0, 60.0, 90.0])
+def test_press_works_with_phantom_rotated(yaw_deg, request):
+    if yaw_deg == 0.0:
+        result = request.getfixturevalue("press_slide")  # the shared run is the 0 deg case
+    else:
+        scenario = load_scenario()
+        scenario.phantom.yaw_deg = yaw_deg
+        result = RunPress(scenario, PressOptions(force_N=5.0, duration_s=2.2))
     r = result.report
     assert not r["safety_stopped"]
     assert abs(r["mean_force_N"] - 5.0) < 0.2 and r["std_force_N"] < 0.2
