@@ -113,7 +113,7 @@ def run_bench(args: argparse.Namespace) -> int:
 
     from sonographer.geometry import ImageGeometry, probe_pose_from_vector
     from sonographer.imaging.bmode import BModeSimulator
-    from sonographer.imaging.slicing import slice_volume
+    from sonographer.imaging.slicing import VolumeSlicer
     from sonographer.imaging.speckle import speckle_at_focus
     from sonographer.reporting import write_json_report
     from sonographer.tracked.volume import Volume
@@ -132,11 +132,12 @@ def run_bench(args: argparse.Namespace) -> int:
                                     rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(-np.pi, np.pi))
              for _ in range(max(args.images, 1))]
     sim.image(poses[0])
-    times = []
+    times, cpu = [], []
     for X in tqdm(poses, desc="live images", file=sys.stderr, leave=False):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sim.image(X, 5.0)
         times.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
     live_ms = statistics.median(times)
     # Slicing: a B-mode-sized uint8 volume (0.3 mm voxels, 150 x 110 x 60 mm) and batches of poses.
     shape = (200, 367, 500)
@@ -150,12 +151,16 @@ def run_bench(args: argparse.Namespace) -> int:
     oblique = np.stack([probe_pose_from_vector(rng.uniform(-0.04, 0.04), rng.uniform(-0.03, 0.03), 0.0,
                                                rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3),
                                                rng.uniform(-np.pi, np.pi)) for _ in range(n)])
-    slice_volume(volume, vertical[:2], geometry)
     t0 = time.perf_counter()
-    slice_volume(volume, vertical, geometry)
+    slicer = VolumeSlicer(volume)
+    slicer_build_ms = (time.perf_counter() - t0) * 1e3
+    slicer.slice(vertical[:2], geometry)
+    t0, c0 = time.perf_counter(), time.process_time()
+    slicer.slice(vertical, geometry)
     slice_ms = (time.perf_counter() - t0) * 1e3 / n
+    slice_cpu_ms = (time.process_time() - c0) * 1e3 / n
     t0 = time.perf_counter()
-    slice_volume(volume, oblique, geometry)
+    slicer.slice(oblique, geometry)
     oblique_ms = (time.perf_counter() - t0) * 1e3 / n
     speckle = {name: speckle_at_focus(name) for name in tqdm(("vascular", "exvivo"), desc="speckle",
                                                               file=sys.stderr, leave=False)}
@@ -163,9 +168,12 @@ def run_bench(args: argparse.Namespace) -> int:
         "command": "bench imaging",
         "live_image_ms": live_ms,
         "live_image_ms_p90": float(np.percentile(times, 90)),
+        "live_image_cpu_ms": statistics.median(cpu),
         "live_image_shape": [sim.geometry.rows, sim.geometry.cols],
         "slice_ms_per_image": slice_ms,
+        "slice_cpu_ms_per_image": slice_cpu_ms,
         "slice_ms_per_image_oblique": oblique_ms,
+        "slicer_build_ms": slicer_build_ms,
         "slice_batch": n,
         "slice_volume_shape_zyx": list(shape),
         "speckle_snr": speckle["vascular"]["speckle_snr"],
@@ -177,8 +185,10 @@ def run_bench(args: argparse.Namespace) -> int:
         "load_average_1min": os.getloadavg()[0],
         "cpu_count": os.cpu_count(),
     }
-    print(f"live 256 x 256 image: {live_ms:.1f} ms median (target <= 20)")
-    print(f"slicing: {slice_ms:.2f} ms per image vertical planes, {oblique_ms:.2f} ms oblique (target <= 2)")
+    print(f"live 256 x 256 image: {live_ms:.1f} ms median wall, {report['live_image_cpu_ms']:.1f} ms CPU "
+          "(target <= 20)")
+    print(f"slicing: {slice_ms:.2f} ms per image vertical planes ({slice_cpu_ms:.2f} ms CPU), {oblique_ms:.2f} ms "
+          f"oblique (target <= 2)")
     for name, s in speckle.items():
         print(f"{name}: speckle SNR {s['speckle_snr']:.3f}; FWHM axial {s['speckle_fwhm_axial_mm']:.3f} mm "
               f"(predicted {s['predicted_fwhm_axial_mm']:.3f}), lateral {s['speckle_fwhm_lateral_mm']:.3f} mm "
@@ -210,7 +220,7 @@ def run_validate(args: argparse.Namespace) -> int:
               "pymust_scatterers": n_scatterers, "pymust_seconds": theirs_s, "ours_seconds": ours_s,
               "matched_preset": {"center_frequency_hz": preset.center_frequency_hz,
                                  "fractional_bandwidth_two_way": preset.fractional_bandwidth,
-                                 "f_number_two_way_equivalent": preset.f_number,
+                                 "f_number": preset.f_number,
                                  "predicted_fwhm_axial_mm": preset.axial_fwhm_m() * 1e3,
                                  "predicted_fwhm_lateral_mm": preset.lateral_fwhm_m() * 1e3},
               "ours": ours, "pymust": theirs, "comparison": comparison,

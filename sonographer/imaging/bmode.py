@@ -411,12 +411,8 @@ class BModeSimulator:
     # ------------------------------------------------------------------------------------ output
     def compress(self, envelope: np.ndarray, gain_db: float | None = None) -> np.ndarray:
         """Log compression of an envelope to uint8: ``255 / DR * (20 log10 env + gain - reference)``."""
-        p = self.preset
-        gain = p.gain_db if gain_db is None else float(gain_db)
-        db = np.float32(20.0) * np.log10(np.maximum(envelope, np.float32(1e-12)))
-        db += np.float32(gain - p.reference_db)
-        db *= np.float32(255.0 / p.dynamic_range_db)
-        return np.clip(db, 0.0, 255.0).astype(np.uint8)
+        env = np.asarray(envelope, dtype=np.float32)
+        return self.compress_intensity(env * env, gain_db)
 
     def image(self, X_PhI: np.ndarray, contact_force_N: float = 5.0) -> np.ndarray:
         """B-mode image, uint8 (rows, cols), for probe pose ``X_PhI`` (4, 4, metres) and contact force (N)."""

@@ -49,6 +49,41 @@ def _check_poses(X_RefI: np.ndarray) -> tuple[np.ndarray, bool]:
     return X, single
 
 
+class VolumeSlicer:
+    """Slices one volume many times: keeps a copy of the data with z contiguous ([j, i, k]) so that the
+    vertical-plane path reads whole voxel columns.  Build it once per volume (a copy of the data) and
+    call :meth:`slice` for every batch of poses.
+
+    Args:
+        volume: the volume, in a reference frame Ref (origin and spacing in metres).
+    """
+
+    def __init__(self, volume: Volume) -> None:
+        data, self.origin, self.spacing = _check_volume(volume)
+        self.data = data if data.dtype in (np.uint8, np.float32) else data.astype(np.float32)
+        self.columns = np.ascontiguousarray(np.moveaxis(self.data, 0, -1))  # [j, i, k]
+
+    def slice(self, X_RefI: np.ndarray, geometry: ImageGeometry, fill_value: float = 0.0,
+              dtype: type = np.float32) -> np.ndarray:
+        """Trilinear slices on the image planes of ``X_RefI`` ((4, 4) or (N, 4, 4)); see :func:`slice_volume`."""
+        X, single = _check_poses(X_RefI)
+        out = np.empty((X.shape[0], geometry.rows, geometry.cols), dtype=np.float32)
+        x_c = (np.arange(geometry.cols) + 0.5) * geometry.dx - geometry.width_m / 2
+        z_r = (np.arange(geometry.rows) + 0.5) * geometry.dz
+        for n, Xn in enumerate(X):
+            ex, ez, p0 = Xn[:3, 0], Xn[:3, 2], Xn[:3, 3]
+            if abs(ex[2]) < 1e-9 and abs(ez[0]) < 1e-9 and abs(ez[1]) < 1e-9:
+                out[n] = _slice_vertical(self.columns, self.origin, self.spacing, p0, ex, ez[2], x_c, z_r,
+                                         fill_value)
+            else:
+                out[n] = _slice_general(self.data, self.origin, self.spacing, p0, ex, ez, x_c, z_r, fill_value)
+        if np.dtype(dtype) == np.uint8:
+            result = np.clip(np.rint(out), 0, 255).astype(np.uint8)
+        else:
+            result = out.astype(dtype, copy=False)
+        return result[0] if single else result
+
+
 def slice_volume(volume: Volume, X_RefI: np.ndarray, geometry: ImageGeometry,
                  fill_value: float = 0.0, dtype: type = np.float32) -> np.ndarray:
     """Trilinear slices of ``volume`` on the image planes of probe poses ``X_RefI``.
@@ -61,25 +96,11 @@ def slice_volume(volume: Volume, X_RefI: np.ndarray, geometry: ImageGeometry,
         dtype: output dtype (float32, or uint8 for B-mode volumes: rounded and clipped to 0..255).
 
     Returns:
-        (rows, cols) for one pose, (N, rows, cols) for a batch.
+        (rows, cols) for one pose, (N, rows, cols) for a batch.  For many batches on one volume build a
+        :class:`VolumeSlicer` once (this function builds one per call).
     """
-    data, origin, spacing = _check_volume(volume)
-    X, single = _check_poses(X_RefI)
-    vol = data.astype(np.float32, copy=False)
-    out = np.empty((X.shape[0], geometry.rows, geometry.cols), dtype=np.float32)
-    x_c = (np.arange(geometry.cols) + 0.5) * geometry.dx - geometry.width_m / 2
-    z_r = (np.arange(geometry.rows) + 0.5) * geometry.dz
-    for n, Xn in enumerate(X):
-        ex, ez, p0 = Xn[:3, 0], Xn[:3, 2], Xn[:3, 3]
-        if abs(ex[2]) < 1e-9 and abs(ez[0]) < 1e-9 and abs(ez[1]) < 1e-9:
-            out[n] = _slice_vertical(vol, origin, spacing, p0, ex, ez[2], x_c, z_r, fill_value)
-        else:
-            out[n] = _slice_general(vol, origin, spacing, p0, ex, ez, x_c, z_r, fill_value)
-    if np.dtype(dtype) == np.uint8:
-        result = np.clip(np.rint(out), 0, 255).astype(np.uint8)
-    else:
-        result = out.astype(dtype, copy=False)
-    return result[0] if single else result
+    _check_poses(X_RefI)
+    return VolumeSlicer(volume).slice(X_RefI, geometry, fill_value, dtype)
 
 
 def _axis_weights(u: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -90,23 +111,26 @@ def _axis_weights(u: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.nda
     return i0, w, valid
 
 
-def _slice_vertical(vol: np.ndarray, origin: np.ndarray, spacing: np.ndarray, p0: np.ndarray, ex: np.ndarray,
+def _slice_vertical(columns: np.ndarray, origin: np.ndarray, spacing: np.ndarray, p0: np.ndarray, ex: np.ndarray,
                     ez_z: float, x_c: np.ndarray, z_r: np.ndarray, fill: float) -> np.ndarray:
-    nz, ny, nx = vol.shape
-    # Column positions (horizontal) and row heights.
+    """Vertical plane from z-contiguous data ``columns[j, i, k]``: bilinear per image column, linear per row."""
+    ny, nx, nz = columns.shape
     u_x = (p0[0] + x_c * ex[0] - origin[0]) / spacing[0]
     u_y = (p0[1] + x_c * ex[1] - origin[1]) / spacing[1]
     u_z = (p0[2] + z_r * ez_z - origin[2]) / spacing[2]
     i0, wx, vx = _axis_weights(u_x, nx)
     j0, wy, vy = _axis_weights(u_y, ny)
     k0, wz, vz = _axis_weights(u_z, nz)
-    # Bilinear in x-y per column: H (nz, cols).
-    H = (vol[:, j0, i0] * ((1 - wx) * (1 - wy)) + vol[:, j0, i0 + 1] * (wx * (1 - wy))
-         + vol[:, j0 + 1, i0] * ((1 - wx) * wy) + vol[:, j0 + 1, i0 + 1] * (wx * wy))
-    img = H[k0] * (1 - wz)[:, None] + H[k0 + 1] * wz[:, None]
+    f32 = np.float32
+    w00, w01 = ((1 - wx) * (1 - wy))[:, None], (wx * (1 - wy))[:, None]
+    w10, w11 = ((1 - wx) * wy)[:, None], (wx * wy)[:, None]
+    # H[c, k]: the voxel column under image column c, interpolated in x-y.
+    H = (columns[j0, i0].astype(f32) * w00 + columns[j0, i0 + 1].astype(f32) * w01
+         + columns[j0 + 1, i0].astype(f32) * w10 + columns[j0 + 1, i0 + 1].astype(f32) * w11)
+    img = (H[:, k0] * (1 - wz)[None, :] + H[:, k0 + 1] * wz[None, :]).T
     valid = vz[:, None] & (vx & vy)[None, :]
     if not valid.all():
-        img[~valid] = fill
+        img = np.where(valid, img, np.float32(fill))
     return img
 
 
@@ -128,10 +152,11 @@ def _slice_general(vol: np.ndarray, origin: np.ndarray, spacing: np.ndarray, p0:
     base = (lo[2] * ny + lo[1]) * nx + lo[0]
     sx, sy, sz = 1, nx, nx * ny
     wx, wy, wz = w
-    c00 = flat[base] * (1 - wx) + flat[base + sx] * wx
-    c10 = flat[base + sy] * (1 - wx) + flat[base + sy + sx] * wx
-    c01 = flat[base + sz] * (1 - wx) + flat[base + sz + sx] * wx
-    c11 = flat[base + sz + sy] * (1 - wx) + flat[base + sz + sy + sx] * wx
+    f32 = np.float32
+    c00 = flat[base].astype(f32) * (1 - wx) + flat[base + sx].astype(f32) * wx
+    c10 = flat[base + sy].astype(f32) * (1 - wx) + flat[base + sy + sx].astype(f32) * wx
+    c01 = flat[base + sz].astype(f32) * (1 - wx) + flat[base + sz + sx].astype(f32) * wx
+    c11 = flat[base + sz + sy].astype(f32) * (1 - wx) + flat[base + sz + sy + sx].astype(f32) * wx
     img = (c00 * (1 - wy) + c10 * wy) * (1 - wz) + (c01 * (1 - wy) + c11 * wy) * wz
     if not valid.all():
         img[~valid] = fill

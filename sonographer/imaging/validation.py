@@ -8,9 +8,13 @@ F-number; our model runs with a preset matched to that set-up:
 
 - pymust's ``bandwidth`` is the transducer's one-way -6 dB bandwidth; a Gaussian pulse-echo spectrum
   is the square of the one-way one, so the two-way fractional bandwidth is ``B / sqrt(2)``;
-- a plane-wave transmit has no transmit focus, so the lateral PSF is the one-way receive beam,
-  FWHM ``1.206 lambda F#_rx``; our two-way law ``0.886 lambda F#`` matches it with
-  ``F# = 1.206 / 0.886 F#_rx`` and no widening with depth.
+- a plane-wave transmit has no transmit focus: the lateral amplitude PSF is the one-way receive
+  beam (a sinc, FWHM ``1.206 lambda F#_rx``), but the speckle size is set by the autocorrelation of
+  the receive aperture (van Cittert-Zernike): the intensity autocovariance of the speckle has FWHM
+  ``0.886 lambda F#_rx``.  Our Gaussian model's speckle FWHM equals its lateral FWHM
+  ``0.886 lambda F#``, so the matched preset uses ``F# = F#_rx`` and no widening with depth.  (A
+  first run that matched the amplitude PSF instead, ``F# = 1.206 / 0.886 F#_rx``, gave a lateral
+  speckle 24 % larger than pymust's: 0.476 vs 0.384 mm.)
 
 Compared on the envelope (before log compression): speckle SNR and axial/lateral speckle FWHM in
 the background, and cyst contrast ``20 log10(mean inside / mean outside)`` (dB).  pymust takes
@@ -61,7 +65,7 @@ def matched_preset(config: ValidationConfig, fc_hz: float = 7.6e6, one_way_bandw
     base = get_preset("vascular")
     return replace(base, name="pymust_L11-5v", center_frequency_hz=fc_hz,
                    fractional_bandwidth=one_way_bandwidth / np.sqrt(2.0),
-                   f_number=1.206 / 0.886 * config.receive_f_number, lateral_rayleigh_m=1e3,
+                   f_number=config.receive_f_number, lateral_rayleigh_m=1e3,
                    focus_m=CYST_DEPTH_M, depth_m=config.z_max_m + 0.002)
 
 
@@ -132,7 +136,7 @@ def run_pymust(config: ValidationConfig, progress=None) -> tuple[np.ndarray, flo
     lam = c / param.fc
     two_way_b = param.bandwidth / 100.0 / np.sqrt(2.0)
     sigma_t = np.sqrt(2 * np.log(2)) / (np.pi * two_way_b * param.fc)
-    cell_mm2 = (c * 2.355 * sigma_t / 2) * (1.206 * lam * config.receive_f_number) * 1e6
+    cell_mm2 = (c * 2.355 * sigma_t / 2) * (0.886 * lam * config.receive_f_number) * 1e6
     rng = np.random.default_rng(config.seed)
     w, z0, z1 = 2 * (config.half_width_m + 0.002), config.z_min_m, config.z_max_m
     n = int(config.scatterers_per_cell / cell_mm2 * (w * 1e3) * ((z1 - z0) * 1e3))
@@ -145,6 +149,10 @@ def run_pymust(config: ValidationConfig, progress=None) -> tuple[np.ndarray, flo
     t0 = time.perf_counter()
     dels = pymust.txdelay(param, 0.0)
     rf = pymust.simus(xs, zs, rc, dels, param)
+    if isinstance(rf, tuple):  # pymust 0.1.9 returns (RF, RFspectrum)
+        rf = rf[0]
+    if progress is not None:
+        progress(f"pymust simus: {time.perf_counter() - t0:.0f} s for {xs.size} scatterers")
     iq = pymust.rf2iq(rf, param)
     x, z = grid(config)
     X, Z = np.meshgrid(x, z)
