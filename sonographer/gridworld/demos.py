@@ -32,7 +32,8 @@ class DemonstratorConfig:
         max_rounds: give up (error) after this many rounds without enough successful rollouts.
     """
 
-    q_learning: QLearningConfig = field(default_factory=lambda: QLearningConfig(episodes=50, max_steps=100))
+    q_learning: QLearningConfig = field(
+        default_factory=lambda: QLearningConfig(alpha=0.1, gamma=0.9, epsilon=0.1, episodes=50, max_steps=100))
     epsilon: float = 0.1
     max_steps: int = 100
     batch: int = 64

@@ -24,7 +24,6 @@ from typing import Sequence
 
 import numpy as np
 import scipy.sparse
-from scipy.special import logsumexp
 
 from sonographer.errors import SonographerError
 
@@ -60,15 +59,18 @@ def local_action_probabilities(theta: np.ndarray, next_state: np.ndarray, horizo
     pi[0] = 1.0 / A
     V = theta.copy()
     for h in range(1, horizon + 1):
-        Q = theta[:, :, None] + V[:, next_state]
-        V = logsumexp(Q, axis=2)
-        pi[h] = np.exp(Q - V[:, :, None])
+        after = V[:, next_state]  # V_{h-1}(next(s, a)), (B, S, A); Q_h = r(s) + after
+        peak = after.max(axis=2, keepdims=True)
+        np.exp(after - peak, out=pi[h])
+        total = pi[h].sum(axis=2, keepdims=True)
+        pi[h] /= total  # r(s) is common to all actions of s and cancels
+        V = theta + (peak + np.log(total))[..., 0]
     return pi
 
 
 def expected_visitation_counts(theta: np.ndarray, next_state: np.ndarray, starts: np.ndarray,
                                horizons: np.ndarray, owners: np.ndarray) -> np.ndarray:
-    """Forward pass: expected visitation counts ``mu_k`` (K, S) of K demonstrations.
+    """Forward pass: expected visitation counts (B, S) of each task's demonstrations.
 
     Args:
         theta: (B, S) per-cell rewards of B tasks.
@@ -78,28 +80,32 @@ def expected_visitation_counts(theta: np.ndarray, next_state: np.ndarray, starts
         owners: (K,) the task b of each demonstration.
 
     Returns:
-        (K, S): the expected number of visits of each cell by a path of ``T_k`` moves from
-        ``starts[k]`` under the maximum-entropy path distribution of ``theta[owners[k]]``
-        (each row sums to ``T_k + 1``).
+        (B, S): for task b, the sum over its demonstrations k of the expected number of visits of each
+        cell by a path of ``T_k`` moves from ``starts[k]`` under the maximum-entropy path distribution
+        of ``theta[b]`` (row b sums to ``sum_k (T_k + 1)``).
+
+    The propagation is linear and the policy depends only on the moves left, so the demonstrations
+    of a task are propagated together, aligned on their ends: a start enters the running
+    distribution when ``T_k`` moves are left.
     """
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    B = theta.shape[0]
     S, A = next_state.shape
     starts = np.asarray(starts, dtype=np.int64)
     horizons = np.asarray(horizons, dtype=np.int64)
     owners = np.asarray(owners, dtype=np.int64)
-    K = len(starts)
-    H = int(horizons.max()) if K else 0
+    H = int(horizons.max()) if len(starts) else 0
     pi = local_action_probabilities(theta, next_state, H)
-    P = _transition_matrix(next_state)
-    D = np.zeros((K, S))
-    D[np.arange(K), starts] = 1.0
-    mu = D.copy()
-    for t in range(H):
-        live = np.flatnonzero(horizons > t)
-        left = horizons[live] - t
-        flow = D[live, :, None] * pi[left, owners[live]]
-        D[live] = (P.T @ flow.reshape(len(live), S * A).T).T
-        mu[live] += D[live]
+    P_T = _transition_matrix(next_state).T.tocsr()
+    D = np.zeros((B, S))
+    mu = np.zeros((B, S))
+    for left in range(H, -1, -1):
+        entering = horizons == left
+        np.add.at(D, (owners[entering], starts[entering]), 1.0)
+        mu += D
+        if left > 0:
+            flow = (D[:, :, None] * pi[left]).reshape(B, S * A)
+            D = (P_T @ flow.T).T
     return mu
 
 
@@ -130,9 +136,9 @@ def maxent_irl(demos_per_task: Sequence[Sequence[np.ndarray]], next_state: np.nd
     empirical = visitation_counts(demos, S)
     per_task = np.bincount(owners, minlength=B).astype(float)[:, None]
     theta = np.zeros((B, S))
+    empirical_per_task = np.zeros((B, S))
+    np.add.at(empirical_per_task, owners, empirical)
     for _ in range(config.iterations):
         mu = expected_visitation_counts(theta, next_state, starts, horizons, owners)
-        grad = np.zeros((B, S))
-        np.add.at(grad, owners, empirical - mu)
-        theta += config.learning_rate * grad / per_task
+        theta += config.learning_rate * (empirical_per_task - mu) / per_task
     return theta - theta.mean(axis=1, keepdims=True)

@@ -41,7 +41,7 @@ class QLearningConfig:
 
     alpha: float = 0.1
     gamma: float = 0.9
-    epsilon: float = 0.1
+    epsilon: float = 0.2
     q_init: float = 0.0
     episodes: int = 500
     max_steps: int = 100

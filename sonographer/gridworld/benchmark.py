@@ -1,0 +1,241 @@
+"""The grid-world benchmark of the paper's Table 1: Q-learning success on each inferred reward map.
+
+For each target kind (point, line) and each of ``repetitions`` random targets:
+
+1. the sub-optimal demonstrator makes 5 (point) or 10 (line) demonstrations (:mod:`.demos`);
+2. every method turns them into a reward map over the cells: ``ground_truth`` (1 on the target, 0
+   elsewhere), ``me_irl`` (:mod:`.maxent`), ``ptr``, ``gpsr`` and ``improved`` (:mod:`.learners`);
+3. each map becomes a Q-learning task by ONE protocol, the same for every method
+   (:func:`goal_mask`): the map is scaled to [0, 1]; its goal is the set of cells within
+   ``goal_tolerance`` of its maximum; arriving in a goal cell pays 1 and ends the episode, every other
+   move pays 0.  For the ground-truth map the goal is exactly the target, so the ground-truth row is
+   the plain sparse task;
+4. Q-learning trains on it for 500 episodes of at most 100 moves from random starts off the goal;
+5. its greedy policy runs from ``starts`` random cells off the true target (the same cells for every
+   method); a trial succeeds when the agent stops (its episode ends) on a TRUE target cell within 100
+   moves.
+
+Success rate = successful trials / (repetitions x starts), in percent.  Every random draw comes from
+one seed through ``numpy.random.SeedSequence``, so equal seeds give equal tables.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from sonographer.errors import SonographerError
+from sonographer.gridworld.demos import DemonstratorConfig, make_demonstrations
+from sonographer.gridworld.learners import RankingConfig, encode_cells, train_ranking_rewards
+from sonographer.gridworld.maxent import MaxEntConfig, maxent_irl
+from sonographer.gridworld.qlearning import QLearningConfig, q_learning, rollout
+from sonographer.gridworld.world import TARGET_KINDS, GridWorld, make_target, random_starts
+
+METHODS: tuple[str, ...] = ("ground_truth", "me_irl", "ptr", "gpsr", "improved")
+"""Methods of the table, in row order."""
+
+METHOD_LABELS = {"ground_truth": "Ground truth", "me_irl": "ME-IRL", "ptr": "PTR", "gpsr": "GPSR",
+                 "improved": "Nearest-end GPSR (ours)"}
+
+PAPER_SUCCESS_RATE: dict[str, dict[str, float]] = {
+    "ground_truth": {"point": 99.3, "line": 100.0},
+    "me_irl": {"point": 9.3, "line": 3.2},
+    "ptr": {"point": 47.0, "line": 33.2},
+    "gpsr": {"point": 72.0, "line": 84.5},
+}
+"""The paper's Table 1, percent of 400 trials."""
+
+DEMOS_PER_TARGET = {"point": 5, "line": 10}
+"""Demonstrations per target, as in the paper."""
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """Settings of the grid-world benchmark (defaults reproduce the paper's protocol).
+
+    Attributes:
+        size: grid side in cells.
+        repetitions: random targets per target kind (the paper: 20).
+        starts: random evaluation starts per target (the paper: 20).
+        demonstrator: how the sub-optimal demonstrations are made.
+        evaluation: Q-learning on each inferred reward (the paper: 500 episodes of at most 100 steps).
+        maxent: ME-IRL settings.
+        ranking: PTR / GPSR / improved training.
+        goal_tolerance: goal cells are those within this fraction of the map's range of its maximum.
+        methods: methods to run (ground_truth is always run).
+        targets: target kinds to run.
+    """
+
+    size: int = 20
+    repetitions: int = 20
+    starts: int = 20
+    demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
+    evaluation: QLearningConfig = field(default_factory=QLearningConfig)
+    maxent: MaxEntConfig = field(default_factory=MaxEntConfig)
+    ranking: RankingConfig = field(default_factory=RankingConfig)
+    goal_tolerance: float = 0.0
+    methods: tuple[str, ...] = METHODS
+    targets: tuple[str, ...] = TARGET_KINDS
+
+    def __post_init__(self) -> None:
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown:
+            raise SonographerError(f"unknown grid-world method {unknown[0]!r}; choose from {', '.join(METHODS)}")
+        unknown = [t for t in self.targets if t not in TARGET_KINDS]
+        if unknown:
+            raise SonographerError(f"unknown target kind {unknown[0]!r}; choose from {', '.join(TARGET_KINDS)}")
+        if self.repetitions < 1 or self.starts < 1:
+            raise SonographerError("the benchmark needs at least one repetition and one start")
+        if not 0.0 <= self.goal_tolerance < 1.0:
+            raise SonographerError(f"goal_tolerance must be in [0, 1); got {self.goal_tolerance}")
+
+
+def normalize_maps(maps: np.ndarray) -> np.ndarray:
+    """Scales every reward map (B, S) to [0, 1] by its own minimum and maximum (a flat map -> all 1)."""
+    maps = np.asarray(maps, dtype=float)
+    low = maps.min(axis=1, keepdims=True)
+    span = maps.max(axis=1, keepdims=True) - low
+    return np.where(span > 0, (maps - low) / np.where(span > 0, span, 1.0), 1.0)
+
+
+def goal_mask(maps: np.ndarray, tolerance: float) -> np.ndarray:
+    """The protocol's goal cells (B, S) bool: within ``tolerance`` (of the range) of each map's maximum."""
+    return normalize_maps(maps) >= 1.0 - tolerance - 1e-12
+
+
+@dataclass
+class KindResult:
+    """Everything measured for one target kind.
+
+    Attributes:
+        targets: (R, S) bool true target masks.
+        demos: per repetition, the demonstrations (arrays of cells).
+        demonstrator_success: (R,) fraction of the demonstrator's rollouts that reached the target.
+        maps: method -> (R, S) raw reward maps.
+        successes: method -> (R, starts) bool trial outcomes.
+    """
+
+    targets: np.ndarray
+    demos: list[list[np.ndarray]]
+    demonstrator_success: np.ndarray
+    maps: dict[str, np.ndarray]
+    successes: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass
+class BenchmarkResult:
+    """The benchmark's outcome: ``success_rate[method][kind]`` in percent, plus the raw material."""
+
+    config: BenchmarkConfig
+    seed: int
+    kinds: dict[str, KindResult]
+    seconds: dict[str, float]
+
+    @property
+    def success_rate(self) -> dict[str, dict[str, float]]:
+        """Percent of successful trials per method and target kind."""
+        return {m: {k: 100.0 * float(r.successes[m].mean()) for k, r in self.kinds.items()}
+                for m in self.config_methods}
+
+    @property
+    def config_methods(self) -> tuple[str, ...]:
+        return tuple(m for m in METHODS if m in self.config.methods or m == "ground_truth")
+
+    def report(self) -> dict:
+        """The JSON report (see docs/gridworld.md for the keys)."""
+        per_rep = {m: {k: (100.0 * r.successes[m].mean(axis=1)).tolist() for k, r in self.kinds.items()}
+                   for m in self.config_methods}
+        argmax_on_target = {
+            m: {k: float(np.mean(r.targets[np.arange(len(r.targets)), r.maps[m].argmax(axis=1)]))
+                for k, r in self.kinds.items()} for m in self.config_methods}
+        return {
+            "seed": self.seed,
+            "success_rate": self.success_rate,
+            "paper_success_rate": PAPER_SUCCESS_RATE,
+            "success_rate_per_target": per_rep,
+            "map_argmax_on_target": argmax_on_target,
+            "trials_per_kind": self.config.repetitions * self.config.starts,
+            "demonstrator_success_rate": {k: r.demonstrator_success.tolist() for k, r in self.kinds.items()},
+            "demonstration_lengths": {k: [[len(d) - 1 for d in demos] for demos in r.demos]
+                                      for k, r in self.kinds.items()},
+            "seconds": self.seconds,
+            "config": asdict(self.config),
+        }
+
+
+def run_benchmark(config: BenchmarkConfig = BenchmarkConfig(), seed: int = 0, progress: bool = True) -> BenchmarkResult:
+    """Runs the benchmark; deterministic for a seed.  ``progress`` shows tqdm bars on stderr."""
+    from tqdm import tqdm
+
+    world = GridWorld(config.size)
+    next_state = world.next_state_table()
+    coordinates = world.cell_coordinates()
+    cells = encode_cells(coordinates, world.size, config.ranking.encoder)
+    methods = tuple(m for m in METHODS if m in config.methods or m == "ground_truth")
+    learned = [m for m in ("ptr", "gpsr", "improved") if m in methods]
+    root = np.random.SeedSequence(seed)
+    kind_seeds = dict(zip(TARGET_KINDS, root.spawn(len(TARGET_KINDS))))
+    seconds: dict[str, float] = {}
+    kinds: dict[str, KindResult] = {}
+    eval_rngs: dict[str, tuple[np.random.Generator, np.random.Generator]] = {}
+    bar = tqdm(total=len(config.targets) * config.repetitions * (len(learned) + 1) + 1, desc="gridworld",
+               disable=not progress, leave=False)
+    for kind in config.targets:
+        s_target, s_demo, s_rank, s_eval, s_start = (np.random.default_rng(s) for s in kind_seeds[kind].spawn(5))
+        start = time.perf_counter()
+        targets = np.stack([make_target(world, kind, s_target) for _ in range(config.repetitions)])
+        demos, stats = make_demonstrations(world, targets, DEMOS_PER_TARGET[kind], config.demonstrator, s_demo)
+        maps = {"ground_truth": targets.astype(float)}
+        seconds[f"{kind}_demonstrations"] = time.perf_counter() - start
+        if "me_irl" in methods:
+            start = time.perf_counter()
+            maps["me_irl"] = maxent_irl(demos, next_state, config.maxent)
+            seconds[f"{kind}_me_irl"] = time.perf_counter() - start
+        bar.update(config.repetitions)
+        rank_seeds = s_rank.integers(2**31, size=(len(learned), config.repetitions))
+        for j, method in enumerate(learned):
+            start = time.perf_counter()
+            maps[method] = train_ranking_rewards(method, demos, coordinates, cells, config.ranking, rank_seeds[j])
+            seconds[f"{kind}_{method}"] = time.perf_counter() - start
+            bar.update(config.repetitions)
+        kinds[kind] = KindResult(targets, demos, stats["success_rate"], maps)
+        eval_rngs[kind] = (s_eval, s_start)
+
+    # Q-learning on every map of every kind at once, then the greedy trials.
+    start = time.perf_counter()
+    for kind, result in kinds.items():
+        s_eval, s_start = eval_rngs[kind]
+        stacked = np.concatenate([result.maps[m] for m in methods])
+        goal = goal_mask(stacked, config.goal_tolerance)
+        start_mask = ~goal | goal.all(axis=1, keepdims=True)
+        Q = q_learning(next_state, goal.astype(float), goal, start_mask, config.evaluation, s_eval)
+        trial_starts = np.stack([random_starts(t, config.starts, s_start) for t in result.targets])
+        trial_starts = np.tile(trial_starts, (len(methods), 1))
+        runs = rollout(Q, next_state, trial_starts, goal, config.evaluation.max_steps, s_eval)
+        on_target = np.tile(result.targets, (len(methods), 1))[np.arange(len(stacked))[:, None], runs.final]
+        success = (runs.reached & on_target).reshape(len(methods), config.repetitions, config.starts)
+        result.successes = {m: success[i] for i, m in enumerate(methods)}
+    seconds["q_learning_and_trials"] = time.perf_counter() - start
+    bar.update(1)
+    bar.close()
+    return BenchmarkResult(config, seed, kinds, seconds)
+
+
+def format_table(result: BenchmarkResult) -> str:
+    """The success-rate table with the paper's figures beside ours, as plain text."""
+    rates = result.success_rate
+    kinds = list(result.kinds)
+    header = f"{'method':<26}" + "".join(f"{k + ' ours':>12}{k + ' paper':>13}" for k in kinds)
+    lines = [header, "-" * len(header)]
+    for method in result.config_methods:
+        row = f"{METHOD_LABELS[method]:<26}"
+        for k in kinds:
+            paper = PAPER_SUCCESS_RATE.get(method, {}).get(k)
+            row += f"{rates[method][k]:>11.1f}%" + (f"{paper:>12.1f}%" if paper is not None else f"{'-':>13}")
+        lines.append(row)
+    trials = result.config.repetitions * result.config.starts
+    lines.append(f"({trials} trials per target kind: {result.config.repetitions} random targets x "
+                 f"{result.config.starts} random starts; seed {result.seed})")
+    return "\n".join(lines)

@@ -1,0 +1,207 @@
+"""Ranking reward learners on grid states: PTR, GPSR and the improved nearest-end GPSR.
+
+These reuse the image learners' ranking code (:mod:`sonographer.models.ranking`: the generalized
+global distance, the spatial and temporal pair labels and the BCE ranking loss) and their reward FCN
+(:class:`sonographer.models.networks.RewardHead`); only the encoder differs: a cell ``(row, col)`` is
+encoded as its coordinates scaled to [-1, 1] (:func:`encode_cells`), the grid-world counterpart of
+the image's latent code.
+
+- **PTR** (Burke et al.): pairs of frames within each demonstration, the later frame labelled better;
+  ``P(g = 1) = sigmoid(r2 - r1)`` (paper eq. 4, ``k_re = 1``).
+- **GPSR** (paper section III-B): the generalized global distance of every frame to *its own*
+  demonstration's end (eqs. 1-3 on 2-D coordinates: one translational group), all pairs over all
+  demonstrations labelled by distance, ``P(g = 1) = sigmoid(10 (r2 - r1))`` (eq. 10, ``k_re = 10``).
+- **improved** (ours, see ``docs/gridworld.md``): GPSR pairing with the distance of every frame to
+  the *nearest* end of any demonstration.  All demonstrations end on a standard view, so the nearest
+  end is the best evidence of where a standard view is; for a point target this is GPSR's distance,
+  for a line it no longer ranks a frame lying on the line far from its own demonstration's end as
+  bad.  Trained as GPSR (same network, loss, ``k_re``, steps).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from sonographer.errors import SonographerError
+
+METHOD_K_RE = {"ptr": 1.0, "gpsr": 10.0, "improved": 10.0}
+"""The ranking loss coefficient of each learner (paper eqs. 4 and 10)."""
+
+
+@dataclass(frozen=True)
+class RankingConfig:
+    """Training of a ranking reward learner on grid states.
+
+    Attributes:
+        encoder: the state encoder (:data:`ENCODERS`).
+        hidden: hidden layer sizes of the :class:`RewardHead`.
+        steps: Adam steps, each over all labelled pairs.
+        learning_rate: Adam learning rate.
+    """
+
+    encoder: str = "onehot"
+    hidden: tuple[int, ...] = (64, 32)
+    steps: int = 300
+    learning_rate: float = 1e-2
+
+
+ENCODERS = ("onehot", "coordinates")
+"""State encoders: a one-hot vector per cell, or the cell's (row, col) scaled to [-1, 1]."""
+
+
+def encode_cells(coordinates: np.ndarray, size: int, encoder: str = "coordinates") -> np.ndarray:
+    """Encodes ``(row, col)`` coordinates (N, 2) of a ``size`` x ``size`` grid.
+
+    ``"coordinates"``: (N, 2) floats in [-1, 1]; ``"onehot"``: (N, size * size) indicator of the cell.
+    """
+    coordinates = np.asarray(coordinates)
+    if encoder == "coordinates":
+        return coordinates.astype(np.float32) / (size - 1) * 2.0 - 1.0
+    if encoder == "onehot":
+        out = np.zeros((len(coordinates), size * size), dtype=np.float32)
+        out[np.arange(len(coordinates)), coordinates[:, 0] * size + coordinates[:, 1]] = 1.0
+        return out
+    raise SonographerError(f"unknown grid-world encoder {encoder!r}; choose one of {', '.join(ENCODERS)}")
+
+
+def nearest_end_distances(demonstrations: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """Euclidean distance (N_k,) of every state of every demonstration (N_k, d) to the nearest end state.
+
+    The generalized distance of :mod:`sonographer.models.ranking` with a single translational group
+    is this distance divided by a constant, so the pair labels are the same.
+    """
+    ends = np.stack([np.asarray(d, dtype=float)[-1] for d in demonstrations])
+    return [np.linalg.norm(np.asarray(d, dtype=float)[:, None, :] - ends[None], axis=2).min(axis=1)
+            for d in demonstrations]
+
+
+def ranking_pairs(method: str, demonstrations: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Labelled pairs ``(pairs (P, 2), g (P,))`` of a ranking learner over the pooled frames.
+
+    Args:
+        method: ``"ptr"``, ``"gpsr"`` or ``"improved"``.
+        demonstrations: per demonstration its states as poses, here cell coordinates (N_k, 2), in time
+            order; pooled index i is frame i of the demonstrations concatenated in order.
+    """
+    from sonographer.models import ranking
+
+    if method == "ptr":
+        pairs, labels = ranking.temporal_pairs([len(d) for d in demonstrations])
+    elif method == "gpsr":
+        distances, _ = ranking.generalized_distances(demonstrations)
+        pairs, labels = ranking.spatial_pair_labels(np.concatenate(distances))
+    elif method == "improved":
+        pairs, labels = ranking.spatial_pair_labels(np.concatenate(nearest_end_distances(demonstrations)))
+    else:
+        raise SonographerError(f"unknown ranking learner {method!r}; choose ptr, gpsr or improved")
+    return pairs, labels
+
+
+def cell_pair_weights(cells: np.ndarray, pairs: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Aggregates frame pairs into pairs of distinct cells with soft labels and counts.
+
+    Frames in the same cell share the network's output, and the BCE is linear in the label, so the
+    mean loss over all frame pairs equals the count-weighted loss over distinct cell pairs with the
+    mean label.  Pairs of frames in the same cell carry no ranking information and are dropped.
+
+    Args:
+        cells: (M,) cell of every pooled frame.
+        pairs: (P, 2) pooled frame pairs; labels: (P,) g in {0, 0.5, 1}.
+
+    Returns:
+        (unique_cells (U,), cell_pairs (Q, 2) indices into unique_cells with first < second,
+        mean labels (Q,), counts (Q,)).
+    """
+    unique, inverse = np.unique(np.asarray(cells, dtype=np.int64), return_inverse=True)
+    a, b = inverse[pairs[:, 0]], inverse[pairs[:, 1]]
+    g = np.asarray(labels, dtype=float)
+    keep = a != b
+    a, b, g = a[keep], b[keep], g[keep]
+    swap = a > b
+    a, b = np.where(swap, b, a), np.where(swap, a, b)
+    g = np.where(swap, 1.0 - g, g)
+    keys, index = np.unique(a * len(unique) + b, return_inverse=True)
+    counts = np.bincount(index, minlength=len(keys)).astype(float)
+    mean_g = np.bincount(index, weights=g, minlength=len(keys)) / counts
+    return unique, np.stack(np.divmod(keys, len(unique)), axis=1), mean_g, counts
+
+
+def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndarray]], coordinates: np.ndarray,
+                          features: np.ndarray, config: RankingConfig = RankingConfig(),
+                          seeds: Sequence[int] | None = None) -> np.ndarray:
+    """Trains one :class:`RewardHead` per task with a ranking learner; returns reward maps (B, S).
+
+    The B networks are independent (their own initialization, pairs and Adam state) but are trained
+    together with ``torch.func.vmap`` so that one step updates all of them.  Each step is a full
+    pass over all labelled pairs (aggregated by :func:`cell_pair_weights`, exact, no sampling).
+
+    Args:
+        method: ``"ptr"``, ``"gpsr"`` or ``"improved"``.
+        demos_per_task: per task, its demonstrations as arrays of visited cells (start first).
+        coordinates: (S, 2) ``(row, col)`` of every cell: the spatial cue ("probe pose") of the labels.
+        features: (S, F) encoded cells (:func:`encode_cells`): the network input.
+        config: training settings.
+        seeds: per task, the seed of its network's initialization (default 0, 1, ...).
+
+    Returns:
+        (B, S) float rewards in [0, 1] of every cell.
+    """
+    import copy
+
+    import torch
+    import torch.nn.functional as F
+    from torch.func import functional_call, stack_module_state, vmap
+
+    from sonographer.models.networks import RewardHead
+    from sonographer.models.ranking import ranking_logits
+
+    B = len(demos_per_task)
+    seeds = list(range(B)) if seeds is None else [int(s) for s in seeds]
+    tasks = []
+    for demos in demos_per_task:
+        pairs, labels = ranking_pairs(method, [coordinates[np.asarray(d)].astype(float) for d in demos])
+        if len(pairs) == 0:
+            raise SonographerError(f"{method}: the demonstrations give no pairs (need at least two states)")
+        tasks.append(cell_pair_weights(np.concatenate(demos), pairs, labels))
+    U = max(len(t[0]) for t in tasks)
+    Q = max(len(t[1]) for t in tasks)
+    x = np.zeros((B, U, features.shape[1]), dtype=np.float32)
+    pair_index = np.zeros((B, Q, 2), dtype=np.int64)
+    soft = np.zeros((B, Q), dtype=np.float32)
+    weight = np.zeros((B, Q), dtype=np.float32)
+    for b, (unique, cell_pairs, mean_g, counts) in enumerate(tasks):
+        x[b, : len(unique)] = features[unique]
+        pair_index[b, : len(cell_pairs)] = cell_pairs
+        soft[b, : len(cell_pairs)] = mean_g
+        weight[b, : len(cell_pairs)] = counts / counts.sum()  # each task's own mean loss
+    models = []
+    with torch.random.fork_rng(devices=[]):  # seeded initializations without touching the global RNG
+        for seed in seeds:
+            torch.manual_seed(seed)
+            models.append(RewardHead(features.shape[1], config.hidden))
+    params, buffers = stack_module_state(models)
+    base = copy.deepcopy(models[0]).to("meta")
+
+    def rewards_of(p, bufs, inputs):
+        return functional_call(base, (p, bufs), (inputs,))
+
+    batched = vmap(rewards_of)
+    optimizer = torch.optim.Adam(list(params.values()), lr=config.learning_rate)
+    x_t, g_t, w_t = torch.from_numpy(x), torch.from_numpy(soft), torch.from_numpy(weight)
+    i1 = torch.from_numpy(pair_index[..., 0])
+    i2 = torch.from_numpy(pair_index[..., 1])
+    k_re = METHOD_K_RE[method]
+    for _ in range(config.steps):
+        r = batched(params, buffers, x_t)
+        logits = ranking_logits(torch.gather(r, 1, i1), torch.gather(r, 1, i2), k_re)
+        loss = F.binary_cross_entropy_with_logits(logits, g_t, weight=w_t, reduction="sum")
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    query = torch.from_numpy(np.asarray(features, dtype=np.float32))
+    with torch.no_grad():
+        maps = vmap(rewards_of, in_dims=(0, 0, None))(params, buffers, query)
+    return maps.numpy().astype(float)
