@@ -72,3 +72,20 @@ def test_volume_validation():
         Volume(data=np.zeros((2, 2, 2)), origin_m=np.zeros(3), spacing_m=np.array([1.0, 0.0, 1.0]))
     with pytest.raises(DataError, match="covered mask shape"):
         Volume(data=np.zeros((2, 2, 2)), origin_m=np.zeros(3), spacing_m=np.ones(3), covered=np.zeros((2, 2), bool))
+
+
+def test_covered_mask_round_trip(tmp_path):
+    from sonographer.tracked.volume import write_covered_mask
+
+    vol = sample_volume()
+    vol.covered = np.zeros(vol.data.shape, dtype=bool)
+    vol.covered[1:3, 2:4, :] = True                      # covered voxels may hold 0 (an anechoic lumen)
+    vol.data[1, 2, 0] = 0
+    write_volume(vol, tmp_path / "v.nrrd")
+    write_covered_mask(vol, tmp_path / "v_mask.nrrd")
+    back = read_volume(tmp_path / "v.nrrd", mask_path=tmp_path / "v_mask.nrrd")
+    np.testing.assert_array_equal(back.covered, vol.covered)
+    other = Volume(data=np.zeros((2, 2, 2), np.uint8), origin_m=vol.origin_m, spacing_m=vol.spacing_m)
+    write_volume(other, tmp_path / "small.mha")
+    with pytest.raises(DataError, match="mask grid"):
+        read_volume(tmp_path / "v.nrrd", mask_path=tmp_path / "small.mha")

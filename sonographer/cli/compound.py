@@ -48,6 +48,8 @@ def register(subparsers) -> None:
     parser.add_argument("--reference-frame", default=None,
                         help="PLUS reference coordinate frame (default: the config's, else Reference)")
     parser.add_argument("--out", required=True, help="output volume (.mha or .nrrd; origin/spacing in mm)")
+    parser.add_argument("--mask-out", default=None, metavar="PATH",
+                        help="also write the covered-voxel mask (uint8 label volume, 1 = covered) here")
     parser.add_argument("--report", default=None, help="write the JSON report here")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run_compound_command)
@@ -133,12 +135,14 @@ def run_compound_command(args) -> int:
     from sonographer.tracked.compounding import compound
     from sonographer.tracked.plus_config import read_plus_config
     from sonographer.tracked.sequence import read_sequence
-    from sonographer.tracked.volume import write_volume
+    from sonographer.tracked.volume import write_covered_mask, write_volume
 
     inputs = [args.sweep] + ([args.config] if args.config else [])
     check_output_path(args.out, inputs)
+    if args.mask_out:
+        check_output_path(args.mask_out, inputs + [args.out])
     if args.report:
-        check_output_path(args.report, inputs + [args.out])
+        check_output_path(args.report, inputs + [args.out] + ([args.mask_out] if args.mask_out else []))
     start = time.perf_counter()
     device_set = read_plus_config(args.config) if args.config else None
     seq = read_sequence(args.sweep, config=device_set, reference_frame=args.reference_frame)
@@ -146,9 +150,12 @@ def run_compound_command(args) -> int:
     config = build_config(args, device_set)
     volume = compound(seq, config, progress=not args.no_progress and sys.stderr.isatty())
     write_volume(volume, args.out, inputs=inputs)
+    if args.mask_out:
+        write_covered_mask(volume, args.mask_out, inputs=tuple(inputs))
     meta = volume.metadata
     report = {
         "command": "compound", "sweep": args.sweep, "config_file": args.config, "out": args.out,
+        "mask_out": args.mask_out,
         "frames_in_file": seq.metadata["frames_in_file"], "frames_compounded": meta["frames_compounded"],
         "frames_skipped": seq.metadata["skipped_count"], "skipped_frame_indices": seq.metadata["skipped_frames"],
         "transform_chain": seq.metadata["transform_chain"],

@@ -158,14 +158,32 @@ def _parse_vector(path: Path, text: str) -> list[float]:
         raise DataError(f"{path}: cannot parse numbers from {text!r}") from None
 
 
-def read_volume(path: str | os.PathLike) -> Volume:
+def write_covered_mask(volume: Volume, path: str | os.PathLike, inputs: tuple[str | os.PathLike, ...] = ()) -> Path:
+    """Writes ``volume.covered`` as a uint8 label volume (1 = covered) on the same grid (.mha/.nrrd)."""
+    mask = Volume(data=volume.covered.astype(np.uint8), origin_m=volume.origin_m, spacing_m=volume.spacing_m)
+    return write_volume(mask, path, inputs=inputs)
+
+
+def read_volume(path: str | os.PathLike, mask_path: str | os.PathLike | None = None) -> Volume:
     """Reads an axis-aligned 3-D ``.mha``/``.mhd``/``.nrrd`` volume (mm in the file, metres in the result).
 
-    ``covered`` is ``data > 0``.  Raises :class:`DataError` for a file that is not 3-D or not axis-aligned.
+    ``covered`` is read from ``mask_path`` (a label volume from :func:`write_covered_mask`, non-zero =
+    covered, same grid) when given, else ``data > 0``.  Raises :class:`DataError` for a file that is not
+    3-D or not axis-aligned, or a mask on another grid.
     """
+    volume = _read_volume(Path(path))
+    if mask_path is not None:
+        mask = _read_volume(Path(mask_path))
+        if mask.data.shape != volume.data.shape or not np.allclose(mask.origin_m, volume.origin_m, atol=1e-9) \
+                or not np.allclose(mask.spacing_m, volume.spacing_m, rtol=1e-9):
+            raise DataError(f"{mask_path}: mask grid {mask.shape_xyz} differs from the volume's {volume.shape_xyz}")
+        volume.covered = mask.data != 0
+    return volume
+
+
+def _read_volume(path: Path) -> Volume:
     from sonographer.tracked import fileio
 
-    path = Path(path)
     if fileio.file_kind(path) == "mha":
         header, data = fileio.read_metaimage(path)
         if data.ndim != 3:
