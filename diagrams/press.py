@@ -174,17 +174,17 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
         from tqdm import tqdm
         bar = tqdm(total=end, desc="press", leave=False,
                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
-    state = {"last": 0.0, "trip": None}
+    watch = {"last": 0.0, "trip": None}
 
     def monitor(root_context):
         t = root_context.get_time()
-        if bar is not None and t - state["last"] >= 0.1:
+        if bar is not None and t - watch["last"] >= 0.1:
             bar.update(min(t, end) - bar.n)
-            state["last"] = t
-        if state["trip"] is None:
+            watch["last"] = t
+        if watch["trip"] is None:
             if stop_port.Eval(station_context)[0] > 0.5:
-                state["trip"] = t
-        elif t >= state["trip"] + stop_after_trip_s:
+                watch["trip"] = t
+        elif t >= watch["trip"] + stop_after_trip_s:
             return EventStatus.ReachedTermination(None, "safety stop latched")
         return EventStatus.Succeeded()
 

@@ -66,9 +66,9 @@ class ProbeMount:
 
     Attributes:
         yaw_deg: rotation of the holder (and of the probe's long axis x_I) about the flange axis z_F.
-            The default 135 deg puts joint 7 near the middle of its range when the probe points down
-            with its long axis anywhere between world +x and +y in front of the robot (see
-            docs/station.md).
+            The default 135 deg puts joint 7 at 0 deg when the probe points down with its long axis
+            45 deg between world +x and +y in front of the robot (37 deg along +x, -37 deg along +y;
+            see docs/station.md), far from the +-175 deg limit.
     """
 
     yaw_deg: float = 135.0

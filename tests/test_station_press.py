@@ -128,3 +128,18 @@ def test_press_works_with_phantom_rotated(yaw_deg, request):
     i = int(np.searchsorted(t, press[1]) - 1)
     x_I = result.R_WI[i][:, 0]
     assert np.degrees(np.arctan2(x_I[1], x_I[0])) == pytest.approx(yaw_deg, abs=1.0)
+
+
+def test_safety_latch_clears_only_by_explicit_reset(fault_force):
+    simulator = fault_force.extra["simulator"]
+    station = fault_force.extra["station"]
+    context = simulator.get_mutable_context()
+    station_context = station.GetMyMutableContextFromRoot(context)
+    port = station.GetOutputPort("safety_stopped")
+    assert port.Eval(station_context)[0] == 1.0
+    simulator.clear_monitor()  # RunPress's monitor ends runs 1 s after a trip
+    simulator.AdvanceTo(context.get_time() + 0.2)  # still latched while time passes
+    assert port.Eval(station_context)[0] == 1.0
+    controller = station.GetSubsystemByName("controller")
+    controller.ResetSafetyStop(controller.GetMyMutableContextFromRoot(context))
+    assert port.Eval(station_context)[0] == 0.0
