@@ -259,7 +259,7 @@ def _fixed_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 class _State:
     """Running compounding state over the flattened grid (PLUS's volume and accumulation buffer)."""
 
-    out: np.ndarray          # voxel values (uint8; int64 for linear mean)
+    out: np.ndarray          # voxel values (uint8; int32 / int64 for nearest / linear mean)
     acc: np.ndarray          # PLUS accumulation buffer (0..65535)
     hit: np.ndarray          # bool: any pixel landed here (weight >= 0.125 for maximum/latest)
     last: np.ndarray         # latest: sequence number of the last contribution per voxel (-1: none)
@@ -310,8 +310,8 @@ def _mean_nearest(state: _State, vox: np.ndarray, values: np.ndarray) -> None:
     for members in _rank_rounds(vox):
         x = vox[members]
         v = values[members]
-        k = state.count[x].astype(np.int32)
-        o = state.out[x].astype(np.int32)
+        k = state.count[x]
+        o = state.out[x]
         new_out = (v + o * k) // (k + 1)
         saturated = k >= saturation
         if saturated.any():
@@ -500,9 +500,9 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
     linear_max = config.interpolation == "linear" and config.compounding == "maximum"
     linear_mean = config.interpolation == "linear" and config.compounding == "mean"
     nearest_mean = config.interpolation == "nearest" and config.compounding == "mean"
-    state = _State(out=np.zeros(n_vox, dtype=np.int64 if linear_mean else np.uint8),
+    state = _State(out=np.zeros(n_vox, dtype=np.int64 if linear_mean else np.int32 if nearest_mean else np.uint8),
                    acc=np.zeros(n_vox if linear_mean else 0, dtype=np.int64),
-                   count=np.zeros(n_vox if nearest_mean else 0, dtype=np.uint16),
+                   count=np.zeros(n_vox if nearest_mean else 0, dtype=np.int32),
                    hit=np.zeros(n_vox, dtype=bool),
                    last=np.full(n_vox if config.compounding == "latest" else 0, -1, dtype=np.int64),
                    max1=np.zeros(n_vox + 1 if linear_max else 0, dtype=np.uint16))
