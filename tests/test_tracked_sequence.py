@@ -156,3 +156,18 @@ def test_nrrd_sequences_are_standard_nrrd(tmp_path, suffix, sizes):
     assert header["kinds"][-1] == "list"
     np.testing.assert_array_equal(np.moveaxis(data.reshape(32, 24, 3), [0, 1, 2], [2, 1, 0]), seq.frames)
     assert header["Seq_Frame0002_ImageToReferenceTransformStatus"] == "OK"
+
+
+def test_metaimage_with_separate_data_file(tmp_path):
+    frames = np.arange(2 * 3 * 4, dtype=np.uint8).reshape(2, 3, 4)
+    (tmp_path / "s.raw").write_bytes(frames.tobytes())
+    lines = ["ObjectType = Image", "NDims = 3", "DimSize = 4 3 2", "ElementType = MET_UCHAR",
+             "UltrasoundImageOrientation = MF"]
+    for k in range(2):
+        lines += [f"Seq_Frame{k:04d}_ImageToReferenceTransform = {fileio.format_numbers(np.eye(4))}",
+                  f"Seq_Frame{k:04d}_Timestamp = {k}"]
+    lines.append("ElementDataFile = s.raw")
+    (tmp_path / "s.igs.mhd").write_text("\n".join(lines) + "\n")
+    seq = read_sequence(tmp_path / "s.igs.mhd")
+    np.testing.assert_array_equal(seq.frames, frames)
+    np.testing.assert_array_equal(seq.timestamps_s, [0.0, 1.0])
