@@ -1,0 +1,114 @@
+"""The acquisition Diagram: bad input is refused with clear errors; a short scan on the vessel phantom is
+pinned against a stored baseline (tests/data/planning_short_scan.json).
+
+Set SONOGRAPHER_REGENERATE_BASELINES=1 to rewrite the baseline after an intended change.
+"""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sonographer.errors import DataError, SonographerError
+from sonographer.models.scoring import RewardScorer
+from sonographer.scenario import load_scenario
+
+BASELINE = Path(__file__).parent / "data" / "planning_short_scan.json"
+
+
+class DarkBandScorer(RewardScorer):
+    """Stand-in reward model: darkness of the band 33-39 mm deep across the image (the longitudinal view
+    of vessel 1 of vessel_seen, 36 mm deep), relative to the tissue just above it; 0 for an image without
+    tissue echoes (no contact).  A closed form of the image, so the test does not depend on a trained
+    network."""
+
+    def __init__(self, shape=(64, 64), depth_m=0.05):  # no checkpoint: skip RewardScorer.__init__
+        self.image_shape = tuple(shape)
+        self.method = "stand-in"
+        self._r0, self._r1 = int(0.033 / depth_m * shape[0]), int(0.039 / depth_m * shape[0])
+
+    def score(self, images):
+        images = np.asarray(images, float)
+        if images.ndim == 2:
+            images = images[None]
+        if images.shape[1:] != self.image_shape:
+            raise DataError(f"stand-in expects {self.image_shape} images, got {images.shape[1:]}")
+        band = images[:, self._r0:self._r1, :].mean(axis=1)
+        above = images[:, max(0, self._r0 - 6):self._r0 - 2, :].mean(axis=1) + 1.0
+        tissue = above.mean(axis=1) > 30.0
+        return np.where(tissue, np.clip(1.0 - band / above, 0.0, 1.0).mean(axis=1), 0.0)
+
+
+def short_scan_scenario():
+    scenario = load_scenario()
+    scenario.imaging.rows = scenario.imaging.cols = 64
+    scenario.scan.region_mm = [[25.0, -30.0], [-25.0, -30.0], [-25.0, 0.0]]  # one 50 mm line over vessel 1
+    scenario.planner.rz_step_deg = 15.0
+    scenario.planner.rx_min_deg, scenario.planner.rx_max_deg, scenario.planner.rx_step_deg = -10.0, 10.0, 10.0
+    scenario.fine_search.max_moves = 10
+    scenario.fine_search.settle_s = 0.15
+    return scenario
+
+
+def test_region_off_the_phantom_is_refused():
+    from sonographer.diagrams.acquisition import MakeAcquisitionDiagram
+
+    scenario = short_scan_scenario()
+    scenario.scan.region_mm = [[25.0, -30.0], [-25.0, -30.0], [-25.0, 60.0]]  # y = 60 mm: the block is 100 mm wide
+    with pytest.raises(SonographerError, match="point 3 .* off the phantom's top surface"):
+        MakeAcquisitionDiagram(scenario, DarkBandScorer())
+
+
+def test_region_out_of_reach_is_refused():
+    from sonographer.diagrams.acquisition import MakeAcquisitionDiagram
+
+    scenario = short_scan_scenario()
+    scenario.phantom.x_mm = 1100.0
+    with pytest.raises(SonographerError, match="out of the robot's reach"):
+        MakeAcquisitionDiagram(scenario, DarkBandScorer())
+
+
+def test_reward_model_for_another_image_size_is_refused():
+    from sonographer.diagrams.acquisition import MakeAcquisitionDiagram
+
+    with pytest.raises(DataError, match="expects 128x128 images but the live images .* are 64x64"):
+        MakeAcquisitionDiagram(short_scan_scenario(), DarkBandScorer(shape=(128, 128)))
+
+
+def _pinned(report):
+    keys = ("status", "sweep_frames", "n_coarse_images", "fine_moves", "sim_time_s", "e_d_mm", "e_r_deg",
+            "coarse_e_d_mm", "coarse_e_r_deg", "max_force_N", "fine_best_reward")
+    out = {k: report[k] for k in keys}
+    out["coarse_pose_vector"] = report["coarse_pose_vector"]
+    out["final_offset"] = report["final_offset"]
+    return out
+
+
+@pytest.mark.slow
+def test_short_scan_regression():
+    from sonographer.diagrams.acquisition import RunScan
+
+    result = RunScan(short_scan_scenario(), DarkBandScorer(), progress=False, video_period_s=None)
+    r = result.report
+    assert r["status"] == "done", r["failure"]
+    assert r["max_force_N"] < 25.0
+    assert r["fine_moves"] == 10
+    got = json.loads(json.dumps(_pinned(r), default=float))
+    if os.environ.get("SONOGRAPHER_REGENERATE_BASELINES") or not BASELINE.exists():
+        BASELINE.parent.mkdir(exist_ok=True)
+        BASELINE.write_text(json.dumps(got, indent=1) + "\n")
+        pytest.skip(f"baseline written to {BASELINE}")
+    want = json.loads(BASELINE.read_text())
+    for key in ("status", "sweep_frames", "n_coarse_images", "fine_moves"):
+        assert got[key] == want[key], key
+    for key, tol in (("sim_time_s", 1e-6), ("e_d_mm", 0.05), ("e_r_deg", 0.05), ("coarse_e_d_mm", 1e-6),
+                     ("coarse_e_r_deg", 1e-6), ("max_force_N", 0.1), ("fine_best_reward", 1e-3)):
+        assert got[key] == pytest.approx(want[key], abs=tol), key
+    for key, value in want["coarse_pose_vector"].items():
+        assert got["coarse_pose_vector"][key] == pytest.approx(value, abs=1e-6), key
+    for key, value in want["final_offset"].items():
+        assert got["final_offset"][key] == pytest.approx(value, abs=1e-6), key
+    # The found plane lies along the target vessel (the stand-in reward's optimum).
+    assert r["e_d_mm"] < 1.5 and r["e_r_deg"] < 5.0
