@@ -1,21 +1,28 @@
-"""Ranking reward learners on grid states: PTR, GPSR and the improved nearest-end GPSR.
+"""Ranking reward learners on grid states: PTR, GPSR and the improved nearest-end GPSR on scores.
 
 These reuse the image learners' ranking code (:mod:`sonographer.models.ranking`: the generalized
-global distance, the spatial and temporal pair labels and the BCE ranking loss) and their reward FCN
-(:class:`sonographer.models.networks.RewardHead`); only the encoder differs: a cell ``(row, col)`` is
-encoded as its coordinates scaled to [-1, 1] (:func:`encode_cells`), the grid-world counterpart of
-the image's latent code.
+global distance, the spatial and temporal pair labels, the ranking logits and BCE) and their reward
+FCN (:class:`sonographer.models.networks.RewardHead`); only the encoder differs: a cell is encoded as
+a one-hot vector over the grid (default) or as its ``(row, col)`` scaled to [-1, 1]
+(:func:`encode_cells`), the grid-world counterpart of an image's latent code.  The spatial cue of
+the labels (the "probe pose") is the cell's ``(row, col)``.
 
 - **PTR** (Burke et al.): pairs of frames within each demonstration, the later frame labelled better;
-  ``P(g = 1) = sigmoid(r2 - r1)`` (paper eq. 4, ``k_re = 1``).
+  ``P(g = 1) = sigmoid(r2 - r1)`` on the [0, 1] rewards (paper eq. 4, ``k_re = 1``).
 - **GPSR** (paper section III-B): the generalized global distance of every frame to *its own*
   demonstration's end (eqs. 1-3 on 2-D coordinates: one translational group), all pairs over all
   demonstrations labelled by distance, ``P(g = 1) = sigmoid(10 (r2 - r1))`` (eq. 10, ``k_re = 10``).
-- **improved** (ours, see ``docs/gridworld.md``): GPSR pairing with the distance of every frame to
-  the *nearest* end of any demonstration.  All demonstrations end on a standard view, so the nearest
-  end is the best evidence of where a standard view is; for a point target this is GPSR's distance,
-  for a line it no longer ranks a frame lying on the line far from its own demonstration's end as
-  bad.  Trained as GPSR (same network, loss, ``k_re``, steps).
+- **improved** (ours, see ``docs/gridworld.md``), two changes to GPSR:
+
+  1. pairing: the distance of every frame to the *nearest* end of any demonstration.  Every
+     demonstration ends on a standard view, so the nearest end is the best evidence of where one is;
+     for a point target this equals GPSR's distance, for a line it no longer ranks a frame lying on
+     the line far from its own demonstration's end as bad;
+  2. loss: the BCE acts on the FCN's pre-sigmoid score ``s`` (``r = sigmoid(s)``),
+     ``P(g = 1) = sigmoid(s2 - s1)`` (Bradley-Terry).  On the bounded reward the sigmoid saturates
+     near 1, the gradient that should order the best cells vanishes, and the maximum of the map
+     lands on a neighbour of the target for some initializations; on the score it never saturates.
+     The map is the score (a monotone function of the reward).
 """
 
 from __future__ import annotations
@@ -27,8 +34,11 @@ import numpy as np
 
 from sonographer.errors import SonographerError
 
-METHOD_K_RE = {"ptr": 1.0, "gpsr": 10.0, "improved": 10.0}
-"""The ranking loss coefficient of each learner (paper eqs. 4 and 10)."""
+METHOD_K_RE = {"ptr": 1.0, "gpsr": 10.0, "improved": 1.0}
+"""The ranking loss coefficient of each learner (paper eqs. 4 and 10; improved: on scores, see below)."""
+
+SCORE_RANKED = ("improved",)
+"""Learners whose ranking loss acts on the FCN's pre-sigmoid score instead of the [0, 1] reward."""
 
 
 @dataclass(frozen=True)
@@ -188,7 +198,12 @@ def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndar
     def rewards_of(p, bufs, inputs):
         return functional_call(base, (p, bufs), (inputs,))
 
-    batched = vmap(rewards_of)
+    def scores_of(p, bufs, inputs):  # the FCN's pre-sigmoid output: reward = sigmoid(score)
+        inner = {name.removeprefix("net."): value for name, value in p.items()}
+        return functional_call(base.net, (inner, bufs), (inputs,)).squeeze(-1)
+
+    on_scores = method in SCORE_RANKED
+    batched = vmap(scores_of if on_scores else rewards_of)
     optimizer = torch.optim.Adam(list(params.values()), lr=config.learning_rate)
     x_t, g_t, w_t = torch.from_numpy(x), torch.from_numpy(soft), torch.from_numpy(weight)
     i1 = torch.from_numpy(pair_index[..., 0])
@@ -203,5 +218,5 @@ def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndar
         optimizer.step()
     query = torch.from_numpy(np.asarray(features, dtype=np.float32))
     with torch.no_grad():
-        maps = vmap(rewards_of, in_dims=(0, 0, None))(params, buffers, query)
+        maps = vmap(scores_of if on_scores else rewards_of, in_dims=(0, 0, None))(params, buffers, query)
     return maps.numpy().astype(float)

@@ -53,8 +53,8 @@ class GridWorld:
     size: int = 20
 
     def __post_init__(self) -> None:
-        if self.size < LINE_LENGTH:
-            raise SonographerError(f"grid size {self.size} is smaller than a line target ({LINE_LENGTH} cells)")
+        if self.size < 2:
+            raise SonographerError(f"grid size must be at least 2; got {self.size}")
 
     @property
     def n_states(self) -> int:
@@ -88,6 +88,8 @@ def make_target(world: GridWorld, kind: str, rng: np.random.Generator) -> np.nda
         mask[int(rng.integers(world.n_states))] = True
         return mask
     if kind == "line":
+        if world.size < LINE_LENGTH:
+            raise SonographerError(f"grid size {world.size} is smaller than a line target ({LINE_LENGTH} cells)")
         vertical = bool(rng.integers(2))
         along = int(rng.integers(world.size - LINE_LENGTH + 1))
         across = int(rng.integers(world.size))
