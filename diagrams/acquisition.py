@@ -137,7 +137,9 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
         X_WI_start = default_start_pose(X_WPh)
     scan = scenario.scan
     force = scan.contact_force_n
-    sweep_plan = make_sweep_plan(path_W, X_WI_start, force, scan.speed_mm_s * 1e-3, scan.hover_mm * 1e-3)
+    contact_speed = scenario.controller.approach_speed_mm_s * 1e-3
+    sweep_plan = make_sweep_plan(path_W, X_WI_start, force, scan.speed_mm_s * 1e-3, scan.hover_mm * 1e-3,
+                                 contact_speed_m_s=contact_speed)
     # Reachability: the start, and every corner of the sweep (the fine search stays within 10 mm/deg).
     q0 = SolveProbeIK(st.control_plant, X_WI_start, what="start pose")
     q_prev = q0
@@ -153,7 +155,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
         progress=progress))
     reward = builder.AddNamedSystem("reward", RewardSystem(scorer))
     supervisor = builder.AddNamedSystem("supervisor", FineSearchSupervisor(
-        sweep_plan, scenario.fine_search, force, scan.hover_mm * 1e-3))
+        sweep_plan, scenario.fine_search, force, scan.hover_mm * 1e-3, contact_speed_m_s=contact_speed))
 
     c = builder.Connect
     c(station.GetOutputPort("bmode_image"), recorder.GetInputPort("bmode_image"))

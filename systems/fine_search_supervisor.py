@@ -38,6 +38,7 @@ SWEEP, PLAN, APPROACH, SEARCH, FINISH, DONE, FAILED = range(len(PHASES))
 # Discrete state layout.
 _PHASE, _T_PHASE, _T_MOVE_END, _VERSION, _N_MOVES, _BEST = range(6)
 _STATE_SIZE = 6
+_STANDOFF_M = 0.003
 
 
 def _move_time(X_a: np.ndarray, X_b: np.ndarray, speed_m_s: float, turn_rad_s: float,
@@ -58,7 +59,8 @@ def _along_axis(X: np.ndarray, distance_m: float) -> np.ndarray:
 
 def make_sweep_plan(path_W: ScanPath, X_WI_start: np.ndarray, force_N: float, speed_m_s: float,
                     hover_m: float, travel_speed_m_s: float = 0.04, turn_rad_s: float = math.radians(30),
-                    standoff_m: float = 0.003, press_s: float = 1.0) -> ProbeCommandPlan:
+                    standoff_m: float = 0.003, press_s: float = 1.0, contact_speed_m_s: float = 0.006,
+                    slow_zone_m: float = 0.010) -> ProbeCommandPlan:
     """The sweep as a probe command plan: travel above the first line, press, sweep every line, retract.
 
     Args:
@@ -70,6 +72,9 @@ def make_sweep_plan(path_W: ScanPath, X_WI_start: np.ndarray, force_N: float, sp
         travel_speed_m_s, turn_rad_s: speeds of the moves in the air.
         standoff_m: pose mode ends this far above the surface; force mode makes the contact.
         press_s: time to make contact and settle before the first line, s.
+        contact_speed_m_s, slow_zone_m: the last ``slow_zone_m`` of the descent to the standoff point
+            runs at ``contact_speed_m_s`` (the station's guarded approach speed), so the force loop
+            does not have to brake the arm from travel speed (docs/station.md).
 
     Phases: "approach" in the air, "press", "slide" along the lines (frames are recorded there),
     "retract" back to the hover height, "done".
@@ -85,8 +90,10 @@ def make_sweep_plan(path_W: ScanPath, X_WI_start: np.ndarray, force_N: float, sp
 
     above = _along_axis(surface[0], -hover_m)
     knot(_move_time(poses[-1], above, travel_speed_m_s, turn_rad_s), above, 0.0, "approach")
-    standoff = _along_axis(surface[0], -standoff_m)
-    knot((hover_m - standoff_m) / travel_speed_m_s, standoff, force_N, "press")
+    for dt, X in _descent(surface[0], hover_m, standoff_m, travel_speed_m_s, contact_speed_m_s, slow_zone_m):
+        knot(dt, X, 0.0, "approach")
+    phases[-1], forces[-1] = "press", force_N
+    standoff = poses[-1]
     knot(press_s, standoff, force_N, "slide")
     for X in surface[1:]:
         target = _along_axis(X, -standoff_m)
@@ -97,10 +104,24 @@ def make_sweep_plan(path_W: ScanPath, X_WI_start: np.ndarray, force_N: float, sp
     return ProbeCommandPlan(np.array(times), np.array(poses), np.array(forces), phases)
 
 
+def _descent(X_surface: np.ndarray, hover_m: float, standoff_m: float, travel_speed_m_s: float,
+             contact_speed_m_s: float, slow_zone_m: float) -> list[tuple[float, np.ndarray]]:
+    """(duration, pose) knots from ``hover_m`` above ``X_surface`` down to ``standoff_m`` above it: fast
+    to ``standoff_m + slow_zone_m``, then at the contact speed."""
+    out = []
+    slow_start = min(hover_m, standoff_m + slow_zone_m)
+    if hover_m > slow_start:
+        out.append(((hover_m - slow_start) / travel_speed_m_s, _along_axis(X_surface, -slow_start)))
+    out.append(((slow_start - standoff_m) / contact_speed_m_s, _along_axis(X_surface, -standoff_m)))
+    return out
+
+
 def make_approach_plan(X_from: np.ndarray, X_target: np.ndarray, force_N: float, hover_m: float,
                        travel_speed_m_s: float = 0.04, turn_rad_s: float = math.radians(30),
-                       standoff_m: float = 0.003, press_s: float = 1.5) -> ProbeCommandPlan:
-    """Lift to ``hover_m`` above the surface, travel above ``X_target``, descend, press with ``force_N``.
+                       standoff_m: float = 0.003, press_s: float = 1.5, contact_speed_m_s: float = 0.006,
+                       slow_zone_m: float = 0.010) -> ProbeCommandPlan:
+    """Lift to ``hover_m`` above the surface, travel above ``X_target``, descend (the last
+    ``slow_zone_m`` at ``contact_speed_m_s``), press with ``force_N`` for ``press_s``.
 
     Times start at 0; the last knot is the end of the press.
     """
@@ -108,15 +129,18 @@ def make_approach_plan(X_from: np.ndarray, X_target: np.ndarray, force_N: float,
     lifted = X_from.copy()
     lifted[2, 3] = max(X_from[2, 3], X_target[2, 3] + hover_m)
     above = _along_axis(X_target, -hover_m)
-    standoff = _along_axis(X_target, -standoff_m)
     times, poses = [0.0], [X_from]
-    for X in (lifted, above, standoff):
+    for X in (lifted, above):
         times.append(times[-1] + _move_time(poses[-1], X, travel_speed_m_s, turn_rad_s))
         poses.append(X)
+    for dt, X in _descent(X_target, hover_m, standoff_m, travel_speed_m_s, contact_speed_m_s, slow_zone_m):
+        times.append(times[-1] + dt)
+        poses.append(X)
     times.append(times[-1] + press_s)
-    poses.append(standoff)
-    return ProbeCommandPlan(np.array(times), np.array(poses), np.array([0.0, 0.0, 0.0, force_N, force_N]),
-                            ["approach", "approach", "approach", "press", "press"])
+    poses.append(poses[-1])
+    forces = [0.0] * (len(poses) - 2) + [force_N, force_N]
+    phases = ["approach"] * (len(poses) - 2) + ["press", "press"]
+    return ProbeCommandPlan(np.array(times), np.array(poses), np.array(forces), phases)
 
 
 class _Box:
@@ -167,13 +191,15 @@ class FineSearchSupervisor(LeafSystem):
         force_N: contact force during approach and search, N.
         hover_m: travel height above the surface, m.
         period_s: supervisor period, s.
+        contact_speed_m_s: speed of the last 10 mm of each descent (the station's guarded speed).
     """
 
     def __init__(self, sweep_plan: ProbeCommandPlan, fine: FineSearchConfig, force_N: float, hover_m: float,
-                 period_s: float = 0.01):
+                 period_s: float = 0.01, contact_speed_m_s: float = 0.006):
         super().__init__()
         fine.validate()
         self._sweep, self._fine, self._force, self._hover = sweep_plan, fine, float(force_N), float(hover_m)
+        self._contact_speed = float(contact_speed_m_s)
         self._speed = fine.move_speed_mm_s * 1e-3
         self._turn = math.radians(fine.turn_speed_deg_s)
         self.DeclareAbstractInputPort("X_WI", AbstractValue.Make(RigidTransform()))
@@ -207,7 +233,9 @@ class FineSearchSupervisor(LeafSystem):
         return context.get_abstract_state(self._box).get_value()
 
     def _target(self, box: _Box, offset: np.ndarray) -> np.ndarray:
-        return offset_pose(box.coarse_vector, offset)
+        # Commanded 3 mm above the surface like the approach's last knot: in force mode the position along
+        # z_I is free, and a jump there would enter the controller's velocity feedforward.
+        return _along_axis(offset_pose(box.coarse_vector, offset), -_STANDOFF_M)
 
     def _start_move(self, box: _Box, s: np.ndarray, t: float, X_to: np.ndarray) -> None:
         X_from = box.move.X_WI[-1] if box.move is not None else box.approach.X_WI[-1]
@@ -236,8 +264,9 @@ class FineSearchSupervisor(LeafSystem):
                 s[_PHASE], s[_T_PHASE], changed = FAILED, t, True
             elif ready > 0.5:
                 box.coarse_vector = np.array(self.GetInputPort("coarse_vector").Eval(context), float)
-                box.approach = make_approach_plan(self._sweep.X_WI[-1], self._target(box, np.zeros(4)),
-                                                  self._force, self._hover)
+                box.approach = make_approach_plan(self._sweep.X_WI[-1], offset_pose(box.coarse_vector, np.zeros(4)),
+                                                  self._force, self._hover, standoff_m=_STANDOFF_M,
+                                                  contact_speed_m_s=self._contact_speed)
                 s[_PHASE], s[_T_PHASE], changed = APPROACH, t, True
         elif phase == APPROACH:
             if t >= s[_T_PHASE] + box.approach.end_time_s:

@@ -45,8 +45,11 @@ def test_approach_plan_lifts_travels_and_presses():
     plan = make_approach_plan(X_from, target, force_N=5.0, hover_m=0.015)
     np.testing.assert_allclose(plan.X_WI[-1][:3, :3], target[:3, :3])
     np.testing.assert_allclose(plan.X_WI[-1][:3, 3], target[:3, 3] - 0.003 * target[:3, 2])
-    assert list(plan.forces_N) == [0.0, 0.0, 0.0, 5.0, 5.0]
+    assert list(plan.forces_N) == [0.0, 0.0, 0.0, 0.0, 5.0, 5.0]
     assert np.all(np.diff(plan.times_s) > 0)
+    # The last 10 mm of the descent (13 mm to 3 mm above the surface) at the guarded 6 mm/s.
+    np.testing.assert_allclose(plan.X_WI[3][:3, 3], target[:3, 3] - 0.013 * target[:3, 2])
+    assert plan.times_s[4] - plan.times_s[3] == pytest.approx(0.010 / 0.006)
 
 
 def _recorder_diagram(force, record, period=0.02):
