@@ -7,6 +7,7 @@ Examples::
     sonographer scan --strategy grid                   # the paper's 625-move fine search
     sonographer scan --html scan.html --meshcat        # replay page / live view
     sonographer bench plan --report bench_plan.json
+    sonographer bench fine-search --starts 5 --report bench_fine.json
 """
 
 from __future__ import annotations
@@ -49,6 +50,16 @@ def register_bench(bench_subparsers) -> None:
     parser.add_argument("--phantom", default="vessel_seen", help="phantom of the default volume (default vessel_seen)")
     parser.add_argument("--report", default=None, help="write the JSON report here")
     parser.set_defaults(func=run_bench_plan)
+    parser = bench_subparsers.add_parser(
+        "fine-search", help="fine-search strategies on the live-image reward without the robot: moves and errors")
+    parser.add_argument("--model", default=None, metavar="CKPT", help="reward checkpoint (default: shipped, by anatomy)")
+    parser.add_argument("--phantom", default="vessel_seen", help="phantom (default vessel_seen)")
+    parser.add_argument("--starts", type=int, default=5, help="random coarse poses around the truth (default 5)")
+    parser.add_argument("--start-error-mm", type=float, default=6.0, help="start offset range in x, y, mm (default 6)")
+    parser.add_argument("--start-error-deg", type=float, default=6.0, help="start offset range in R_z, R_x, deg (default 6)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the start poses and the speckle (default 0)")
+    parser.add_argument("--report", default=None, help="write the JSON report here")
+    parser.set_defaults(func=run_bench_fine_search)
 
 
 def load_scorer(model: str | None, anatomy: str):
@@ -192,4 +203,32 @@ def run_bench_plan(args: argparse.Namespace) -> int:
     if args.report:
         write_json_report(args.report, report)
         print(f"bench plan: wrote {args.report}", file=sys.stderr)
+    return 0
+
+
+def run_bench_fine_search(args: argparse.Namespace) -> int:
+    import torch
+
+    torch.set_num_threads(1)
+    from sonographer.geometry import ImageGeometry
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.imaging.presets import get_preset
+    from sonographer.planning.bench import bench_fine_search
+    from sonographer.reporting import write_json_report
+
+    phantom = get_phantom(args.phantom)
+    scorer, path = load_scorer(args.model, phantom.kind)
+    depth = get_preset("vascular" if phantom.kind == "vessel" else "exvivo").depth_m
+    rows, cols = scorer.image_shape
+    report = bench_fine_search(scorer.score, args.phantom, n_starts=args.starts, start_error_mm=args.start_error_mm,
+                               start_error_deg=args.start_error_deg, seed=args.seed,
+                               geometry=ImageGeometry(depth_m=depth, rows=rows, cols=cols))
+    report["model"] = str(path)
+    grid_moves = report["strategies"]["grid"]["mean_moves"]
+    for name, s in report["strategies"].items():
+        print(f"{name}: {s['mean_moves']:.0f} moves ({100 * s['mean_moves'] / grid_moves:.0f} % of grid), "
+              f"e_d {s['mean_e_d_mm']:.2f} mm (worst {s['worst_e_d_mm']:.2f}), "
+              f"e_r {s['mean_e_r_deg']:.2f} deg (worst {s['worst_e_r_deg']:.2f})")
+    if args.report:
+        write_json_report(args.report, report)
     return 0

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from sonographer.geometry import PROBE_WIDTH_M, ImageGeometry, probe_pose_from_vector
+from sonographer.geometry import PROBE_WIDTH_M, ImageGeometry, probe_pose_from_vector, probe_vector_from_pose
 from sonographer.planning.config import CoarsePlannerConfig
 from sonographer.planning.scan_path import plan_scan_path
 
@@ -95,3 +95,65 @@ def bench_plan(model: str | None = None, phantom_name: str = "vessel_seen", prog
         "sweep_s": sweep_s, "compounding_s": compound_s,
         "load_average_1min": os.getloadavg()[0], "cpu_count": os.cpu_count(),
     }
+
+
+def bench_fine_search(score, phantom_name: str = "vessel_seen", strategies=("grid", "pattern", "golden"),
+                      n_starts: int = 5, start_error_mm: float = 6.0, start_error_deg: float = 6.0,
+                      geometry: ImageGeometry | None = None, seed: int = 0, fine=None) -> dict:
+    """Fine-search strategies on the live-image reward without the robot (kinematic).
+
+    From ``n_starts`` random coarse poses around the phantom's ground truth (uniform within
+    +-``start_error_mm`` in x, y and +-``start_error_deg`` in R_z, R_x), every strategy searches the
+    reward of B-mode images simulated at the visited poses (probe face 1.5 mm into the surface, 5 N);
+    returns moves and final errors per strategy and their means.
+
+    Args:
+        score: ``uint8 (B, rows, cols) -> (B,)`` rewards.
+        geometry: image geometry (default 128 x 128 at the preset's depth).
+        fine: a FineSearchConfig to copy the box and steps from (default: the paper's).
+    """
+    import dataclasses
+
+    from sonographer.imaging.bmode import BModeSimulator
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.imaging.presets import get_preset
+    from sonographer.planning.config import FineSearchConfig
+    from sonographer.planning.fine_search import offset_pose, run_fine_search
+    from sonographer.planning.metrics import phantom_errors
+
+    phantom = get_phantom(phantom_name)
+    preset = "vascular" if phantom.kind == "vessel" else "exvivo"
+    geometry = geometry or ImageGeometry(depth_m=get_preset(preset).depth_m, rows=128, cols=128)
+    sim = BModeSimulator(phantom, preset, geometry=geometry, seed=seed)
+    truth = probe_vector_from_pose(phantom.target_pose_Ph())
+    truth[2] = -0.0015
+    rng = np.random.default_rng(seed)
+    fine = fine or FineSearchConfig()
+    out: dict = {"phantom": phantom_name, "n_starts": n_starts, "strategies": {}}
+    starts = []
+    for _ in range(n_starts):
+        v = truth.copy()
+        v[0:2] += rng.uniform(-1, 1, 2) * start_error_mm * 1e-3
+        v[5] += np.radians(rng.uniform(-1, 1) * start_error_deg)
+        v[3] += np.radians(rng.uniform(-1, 1) * start_error_deg)
+        starts.append(v)
+    for name in strategies:
+        rows = []
+        for v in starts:
+            def reward_at(offset, v=v):
+                return float(score(sim.image(offset_pose(v, offset), 5.0)[None])[0])
+            t0 = time.perf_counter()
+            search = run_fine_search(dataclasses.replace(fine, strategy=name), reward_at)
+            e = phantom_errors(phantom, np.eye(4), offset_pose(v, search.best_offset))
+            rows.append({"moves": search.n_moves, "e_d_mm": e.position_m * 1e3,
+                         "e_r_deg": float(np.degrees(e.rotation_rad)), "best_reward": search.best_reward,
+                         "wall_s": time.perf_counter() - t0})
+        out["strategies"][name] = {
+            "trials": rows,
+            "mean_moves": float(np.mean([r["moves"] for r in rows])),
+            "mean_e_d_mm": float(np.mean([r["e_d_mm"] for r in rows])),
+            "mean_e_r_deg": float(np.mean([r["e_r_deg"] for r in rows])),
+            "worst_e_d_mm": float(np.max([r["e_d_mm"] for r in rows])),
+            "worst_e_r_deg": float(np.max([r["e_r_deg"] for r in rows])),
+        }
+    return out
