@@ -71,8 +71,8 @@ class BModeConfig:
         noise_floor_db: electronic noise RMS relative to the speckle RMS of a 0 dB tissue, dB.
     """
 
-    elevation_sheets: int = 9
-    elevation_step_sigmas: float = 1.25
+    elevation_sheets: int = 7
+    elevation_step_sigmas: float = 1.5
     tile_shape: tuple[int, int, int] = (128, 64, 64)
     tile_spacing_m: tuple[float, float, float] = (30e-6, 75e-6, 75e-6)
     contact_tolerance_m: float = 0.3e-3
