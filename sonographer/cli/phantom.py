@@ -79,14 +79,18 @@ def draw_phantom(phantom, out, preset_name: str | None = None) -> dict:
     n_t = len(phantom.tissues)
     cmap = ListedColormap(plt.cm.tab10(np.linspace(0, 1, 10))[:n_t])
     fig, axes = plt.subplots(2, 3, figsize=(13, 8))
-    # Top view at the target depth.
+    # Top view: the inclusions projected over the block's depth (highest label along each vertical).
     xs = np.linspace(-L / 2, L / 2, 320)
     ys = np.linspace(-W / 2, W / 2, 200)
-    top = phantom.labels_grid(np.column_stack([np.zeros_like(ys), ys, np.full_like(ys, -target_depth)]),
-                              np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)]))
+    top = np.zeros((ys.size, xs.size), dtype=np.uint8)
+    for depth in np.arange(0.0005, H, 0.001):
+        top = np.maximum(top, phantom.labels_grid(
+            np.column_stack([np.zeros_like(ys), ys, np.full_like(ys, -depth)]),
+            np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])))
     axes[0, 0].imshow(top, origin="lower", cmap=cmap, vmin=-0.5, vmax=n_t - 0.5,
                       extent=[-L / 2 * 1e3, L / 2 * 1e3, -W / 2 * 1e3, W / 2 * 1e3])
-    axes[0, 0].set_title(f"top view at {target_depth * 1e3:.0f} mm depth")
+    axes[0, 0].set_title(f"top view (inclusions over all depths); target {target_depth * 1e3:.0f} mm deep",
+                         fontsize=9)
     axes[0, 0].set_xlabel("x_Ph (mm)")
     axes[0, 0].set_ylabel("y_Ph (mm)")
     half = 0.0375 / 2
