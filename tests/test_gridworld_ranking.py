@@ -57,8 +57,8 @@ def test_nearest_end_distance_flips_a_gpsr_label():
     np.testing.assert_allclose(db, [4.0, 0.0])
     pairs = ranking.all_pairs(4).tolist()
     k = pairs.index([0, 2])  # pooled frame 0 = (0, 0), frame 2 = (0, 5)
-    _, g_gpsr = ranking_pairs("gpsr", [a, b])
-    _, g_near = ranking_pairs("improved", [a, b])
+    _, g_gpsr = ranking_pairs("own_end", [a, b])
+    _, g_near = ranking_pairs("nearest_end", [a, b])
     assert g_gpsr[k] == 1.0  # GPSR: own-end distance 9 > 4, so (0, 5) should get the larger reward
     assert g_near[k] == 0.0  # nearest end: 1 < 4, so (0, 0) should
 

@@ -34,6 +34,11 @@ def register(subparsers) -> None:
                         help="random starts per target (default 20, as the paper)")
     parser.add_argument("--targets", nargs="+", choices=("point", "line"), default=["point", "line"],
                         help="target kinds (default: point line)")
+    parser.add_argument("--goal-tolerance", type=float, default=0.0, metavar="F",
+                        help="protocol: goal cells are within F (of the map's range) of its maximum "
+                             "(default 0: the maximum itself; a sensitivity check, not the benchmark)")
+    parser.add_argument("--ablation", action="store_true",
+                        help="add two rows: each of the improvement's changes alone (pairing, score loss)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run_gridworld_command)
 
@@ -46,7 +51,7 @@ def run_gridworld_command(args: argparse.Namespace) -> int:
     import torch
 
     from sonographer.errors import SonographerError
-    from sonographer.gridworld.benchmark import BenchmarkConfig, format_table, run_benchmark
+    from sonographer.gridworld.benchmark import ABLATIONS, METHODS, BenchmarkConfig, format_table, run_benchmark
     from sonographer.reporting import check_output_path, write_json_report
 
     torch.set_num_threads(1)
@@ -57,7 +62,9 @@ def run_gridworld_command(args: argparse.Namespace) -> int:
         raise SonographerError("--report and --plot name the same file; give two paths")
     if not 0 <= args.plot_target < args.repetitions:
         raise SonographerError(f"--plot-target must be in [0, {args.repetitions - 1}]; got {args.plot_target}")
-    config = BenchmarkConfig(repetitions=args.repetitions, starts=args.starts, targets=tuple(args.targets))
+    methods = METHODS + (ABLATIONS if args.ablation else ())
+    config = BenchmarkConfig(repetitions=args.repetitions, starts=args.starts, targets=tuple(args.targets),
+                             methods=methods, goal_tolerance=args.goal_tolerance)
     start = time.perf_counter()
     cpu = time.process_time()
     result = run_benchmark(config, seed=args.seed, progress=not args.no_progress and sys.stderr.isatty())

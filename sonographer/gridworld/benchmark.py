@@ -28,7 +28,7 @@ import numpy as np
 
 from sonographer.errors import SonographerError
 from sonographer.gridworld.demos import DemonstratorConfig, make_demonstrations
-from sonographer.gridworld.learners import RankingConfig, encode_cells, train_ranking_rewards
+from sonographer.gridworld.learners import LEARNERS, RankingConfig, encode_cells, train_ranking_rewards
 from sonographer.gridworld.maxent import MaxEntConfig, maxent_irl
 from sonographer.gridworld.qlearning import QLearningConfig, q_learning, rollout
 from sonographer.gridworld.world import TARGET_KINDS, GridWorld, make_target, random_starts
@@ -36,8 +36,14 @@ from sonographer.gridworld.world import TARGET_KINDS, GridWorld, make_target, ra
 METHODS: tuple[str, ...] = ("ground_truth", "me_irl", "ptr", "gpsr", "improved")
 """Methods of the table, in row order."""
 
+ABLATIONS: tuple[str, ...] = ("nearest_end_only", "score_only")
+"""Optional rows: each of the improvement's two changes alone (``sonographer gridworld --ablation``)."""
+
+ALL_METHODS: tuple[str, ...] = METHODS + ABLATIONS
+
 METHOD_LABELS = {"ground_truth": "Ground truth", "me_irl": "ME-IRL", "ptr": "PTR", "gpsr": "GPSR",
-                 "improved": "Nearest-end GPSR (ours)"}
+                 "improved": "Improved GPSR (ours)", "nearest_end_only": "  ablation: pairing only",
+                 "score_only": "  ablation: score loss only"}
 
 PAPER_SUCCESS_RATE: dict[str, dict[str, float]] = {
     "ground_truth": {"point": 99.3, "line": 100.0},
@@ -80,9 +86,10 @@ class BenchmarkConfig:
     targets: tuple[str, ...] = TARGET_KINDS
 
     def __post_init__(self) -> None:
-        unknown = [m for m in self.methods if m not in METHODS]
+        unknown = [m for m in self.methods if m not in ALL_METHODS]
         if unknown:
-            raise SonographerError(f"unknown grid-world method {unknown[0]!r}; choose from {', '.join(METHODS)}")
+            raise SonographerError(
+                f"unknown grid-world method {unknown[0]!r}; choose from {', '.join(ALL_METHODS)}")
         unknown = [t for t in self.targets if t not in TARGET_KINDS]
         if unknown:
             raise SonographerError(f"unknown target kind {unknown[0]!r}; choose from {', '.join(TARGET_KINDS)}")
@@ -98,6 +105,26 @@ def normalize_maps(maps: np.ndarray) -> np.ndarray:
     low = maps.min(axis=1, keepdims=True)
     span = maps.max(axis=1, keepdims=True) - low
     return np.where(span > 0, (maps - low) / np.where(span > 0, span, 1.0), 1.0)
+
+
+def pair_accuracy(reward_map: np.ndarray, target: np.ndarray, cells: np.ndarray, coordinates: np.ndarray) -> float:
+    """Fraction of pairs of ``cells`` that ``reward_map`` (S,) orders as the true distance to the target.
+
+    The true order: the cell nearer (Manhattan) to the nearest ``target`` cell is better; pairs at equal
+    distance are skipped, a pair with equal rewards counts half.  Used on the cells the
+    demonstrations visited (elsewhere a learner has no evidence).
+    """
+    cells = np.unique(np.asarray(cells, dtype=np.int64))
+    goal = coordinates[np.flatnonzero(target)]
+    distance = np.abs(coordinates[cells][:, None, :] - goal[None]).sum(axis=2).min(axis=1)
+    i, j = np.triu_indices(len(cells), k=1)
+    keep = distance[i] != distance[j]
+    i, j = i[keep], j[keep]
+    if len(i) == 0:
+        return float("nan")
+    truth = np.sign(distance[j] - distance[i])  # +1: i is nearer, so i should have the larger reward
+    predicted = np.sign(reward_map[cells[i]] - reward_map[cells[j]])
+    return float(np.mean(np.where(predicted == 0, 0.5, predicted == truth)))
 
 
 def goal_mask(maps: np.ndarray, tolerance: float) -> np.ndarray:
@@ -141,7 +168,7 @@ class BenchmarkResult:
 
     @property
     def config_methods(self) -> tuple[str, ...]:
-        return tuple(m for m in METHODS if m in self.config.methods or m == "ground_truth")
+        return tuple(m for m in ALL_METHODS if m in self.config.methods or m == "ground_truth")
 
     def report(self) -> dict:
         """The JSON report (see docs/gridworld.md for the keys)."""
@@ -150,12 +177,17 @@ class BenchmarkResult:
         argmax_on_target = {
             m: {k: float(np.mean(r.targets[np.arange(len(r.targets)), r.maps[m].argmax(axis=1)]))
                 for k, r in self.kinds.items()} for m in self.config_methods}
+        coordinates = GridWorld(self.config.size).cell_coordinates()
+        accuracy = {m: {k: float(np.nanmean([pair_accuracy(r.maps[m][b], r.targets[b], np.concatenate(r.demos[b]),
+                                                          coordinates) for b in range(len(r.targets))]))
+                        for k, r in self.kinds.items()} for m in self.config_methods}
         return {
             "seed": self.seed,
             "success_rate": self.success_rate,
             "paper_success_rate": PAPER_SUCCESS_RATE,
             "success_rate_per_target": per_rep,
             "map_argmax_on_target": argmax_on_target,
+            "map_pair_accuracy": accuracy,
             "trials_per_kind": self.config.repetitions * self.config.starts,
             "demonstrator_success_rate": {k: r.demonstrator_success.tolist() for k, r in self.kinds.items()},
             "demonstration_lengths": {k: [[len(d) - 1 for d in demos] for demos in r.demos]
@@ -173,8 +205,8 @@ def run_benchmark(config: BenchmarkConfig = BenchmarkConfig(), seed: int = 0, pr
     next_state = world.next_state_table()
     coordinates = world.cell_coordinates()
     cells = encode_cells(coordinates, world.size, config.ranking.encoder)
-    methods = tuple(m for m in METHODS if m in config.methods or m == "ground_truth")
-    learned = [m for m in ("ptr", "gpsr", "improved") if m in methods]
+    methods = tuple(m for m in ALL_METHODS if m in config.methods or m == "ground_truth")
+    learned = [m for m in methods if m in LEARNERS]
     root = np.random.SeedSequence(seed)
     kind_seeds = dict(zip(TARGET_KINDS, root.spawn(len(TARGET_KINDS))))
     seconds: dict[str, float] = {}

@@ -34,11 +34,35 @@ import numpy as np
 
 from sonographer.errors import SonographerError
 
-METHOD_K_RE = {"ptr": 1.0, "gpsr": 10.0, "improved": 1.0}
-"""The ranking loss coefficient of each learner (paper eqs. 4 and 10; improved: on scores, see below)."""
+PAIRINGS = ("temporal", "own_end", "nearest_end")
+"""How pairs are labelled: by time within a demonstration (PTR), by the generalized distance to the
+frame's own demonstration end (GPSR), or by the distance to the nearest end of any demonstration."""
 
-SCORE_RANKED = ("improved",)
-"""Learners whose ranking loss acts on the FCN's pre-sigmoid score instead of the [0, 1] reward."""
+
+@dataclass(frozen=True)
+class LearnerSpec:
+    """What distinguishes the ranking learners.
+
+    Attributes:
+        pairing: one of :data:`PAIRINGS`.
+        on_score: the BCE acts on the FCN's pre-sigmoid score instead of the [0, 1] reward.
+        k_re: the ranking-loss coefficient, ``P(g = 1) = sigmoid(k_re (x2 - x1))``.
+    """
+
+    pairing: str
+    on_score: bool
+    k_re: float
+
+
+LEARNERS: dict[str, LearnerSpec] = {
+    "ptr": LearnerSpec("temporal", on_score=False, k_re=1.0),
+    "gpsr": LearnerSpec("own_end", on_score=False, k_re=10.0),
+    "improved": LearnerSpec("nearest_end", on_score=True, k_re=1.0),
+    # Ablations of the improvement: each of its two changes alone.
+    "nearest_end_only": LearnerSpec("nearest_end", on_score=False, k_re=10.0),
+    "score_only": LearnerSpec("own_end", on_score=True, k_re=1.0),
+}
+"""The ranking learners by name."""
 
 
 @dataclass(frozen=True)
@@ -88,25 +112,25 @@ def nearest_end_distances(demonstrations: Sequence[np.ndarray]) -> list[np.ndarr
             for d in demonstrations]
 
 
-def ranking_pairs(method: str, demonstrations: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def ranking_pairs(pairing: str, demonstrations: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Labelled pairs ``(pairs (P, 2), g (P,))`` of a ranking learner over the pooled frames.
 
     Args:
-        method: ``"ptr"``, ``"gpsr"`` or ``"improved"``.
+        pairing: one of :data:`PAIRINGS`.
         demonstrations: per demonstration its states as poses, here cell coordinates (N_k, 2), in time
             order; pooled index i is frame i of the demonstrations concatenated in order.
     """
     from sonographer.models import ranking
 
-    if method == "ptr":
+    if pairing == "temporal":
         pairs, labels = ranking.temporal_pairs([len(d) for d in demonstrations])
-    elif method == "gpsr":
+    elif pairing == "own_end":
         distances, _ = ranking.generalized_distances(demonstrations)
         pairs, labels = ranking.spatial_pair_labels(np.concatenate(distances))
-    elif method == "improved":
+    elif pairing == "nearest_end":
         pairs, labels = ranking.spatial_pair_labels(np.concatenate(nearest_end_distances(demonstrations)))
     else:
-        raise SonographerError(f"unknown ranking learner {method!r}; choose ptr, gpsr or improved")
+        raise SonographerError(f"unknown pairing {pairing!r}; choose one of {', '.join(PAIRINGS)}")
     return pairs, labels
 
 
@@ -149,7 +173,7 @@ def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndar
     pass over all labelled pairs (aggregated by :func:`cell_pair_weights`, exact, no sampling).
 
     Args:
-        method: ``"ptr"``, ``"gpsr"`` or ``"improved"``.
+        method: a key of :data:`LEARNERS` (``"ptr"``, ``"gpsr"``, ``"improved"``, ablations).
         demos_per_task: per task, its demonstrations as arrays of visited cells (start first).
         coordinates: (S, 2) ``(row, col)`` of every cell: the spatial cue ("probe pose") of the labels.
         features: (S, F) encoded cells (:func:`encode_cells`): the network input.
@@ -168,11 +192,14 @@ def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndar
     from sonographer.models.networks import RewardHead
     from sonographer.models.ranking import ranking_logits
 
+    if method not in LEARNERS:
+        raise SonographerError(f"unknown ranking learner {method!r}; choose one of {', '.join(LEARNERS)}")
+    spec = LEARNERS[method]
     B = len(demos_per_task)
     seeds = list(range(B)) if seeds is None else [int(s) for s in seeds]
     tasks = []
     for demos in demos_per_task:
-        pairs, labels = ranking_pairs(method, [coordinates[np.asarray(d)].astype(float) for d in demos])
+        pairs, labels = ranking_pairs(spec.pairing, [coordinates[np.asarray(d)].astype(float) for d in demos])
         if len(pairs) == 0:
             raise SonographerError(f"{method}: the demonstrations give no pairs (need at least two states)")
         tasks.append(cell_pair_weights(np.concatenate(demos), pairs, labels))
@@ -202,13 +229,13 @@ def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndar
         inner = {name.removeprefix("net."): value for name, value in p.items()}
         return functional_call(base.net, (inner, bufs), (inputs,)).squeeze(-1)
 
-    on_scores = method in SCORE_RANKED
+    on_scores = spec.on_score
     batched = vmap(scores_of if on_scores else rewards_of)
     optimizer = torch.optim.Adam(list(params.values()), lr=config.learning_rate)
     x_t, g_t, w_t = torch.from_numpy(x), torch.from_numpy(soft), torch.from_numpy(weight)
     i1 = torch.from_numpy(pair_index[..., 0])
     i2 = torch.from_numpy(pair_index[..., 1])
-    k_re = METHOD_K_RE[method]
+    k_re = spec.k_re
     for _ in range(config.steps):
         r = batched(params, buffers, x_t)
         logits = ranking_logits(torch.gather(r, 1, i1), torch.gather(r, 1, i2), k_re)

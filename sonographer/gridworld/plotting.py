@@ -28,7 +28,7 @@ def plot_reward_maps(result: BenchmarkResult, path: str | os.PathLike, repetitio
     methods = result.config_methods
     kinds = list(result.kinds)
     size = result.config.size
-    fig, axes = plt.subplots(len(kinds), len(methods), figsize=(2.6 * len(methods), 2.8 * len(kinds)),
+    fig, axes = plt.subplots(len(kinds), len(methods), figsize=(2.6 * len(methods), 3.0 * len(kinds)),
                              squeeze=False)
     for i, kind in enumerate(kinds):
         res = result.kinds[kind]
@@ -46,7 +46,7 @@ def plot_reward_maps(result: BenchmarkResult, path: str | os.PathLike, repetitio
             pr, pc = np.divmod(peak, size)
             ax.plot(pc, pr, "x", color="cyan", markersize=6, markeredgewidth=1.5)
             rate = 100.0 * float(res.successes[method].mean())
-            ax.set_title(f"{METHOD_LABELS[method]}\n{kind}: {rate:.1f} %", fontsize=8)
+            ax.set_title(f"{METHOD_LABELS[method].strip()}\n{kind}: {rate:.1f} %", fontsize=8)
             ax.set_xticks([])
             ax.set_yticks([])
     fig.suptitle(f"Grid-world reward maps (target {repetition} of {result.config.repetitions}, seed {result.seed})",
