@@ -113,3 +113,35 @@ def test_short_scan_regression():
     # Ten moves of the fine search already bring the plane closer to the target vessel (the stand-in
     # reward's optimum) than the coarse pose.
     assert r["e_d_mm"] < r["coarse_e_d_mm"] and r["e_r_deg"] < 5.0
+
+
+SHORT_SCENARIO_YAML = """
+imaging: {rows: 64, cols: 64}
+scan: {region_mm: [[25, -30], [-25, -30], [-25, 0]]}
+planner: {rz_step_deg: 15, rx_min_deg: -10, rx_max_deg: 10, rx_step_deg: 10}
+fine_search: {max_moves: 6, settle_s: 0.15}
+"""
+
+
+@pytest.mark.slow
+def test_experiment_trial_on_a_rotated_phantom(tmp_path):
+    """One experiment trial through scan_trial: phantom yawed 30 deg, random start pose, stand-in model."""
+    from sonographer.diagrams import acquisition
+    from sonographer.planning.experiment import ExperimentConfig, make_trials, run_trials, summarize
+
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(SHORT_SCENARIO_YAML)
+    acquisition._SCORERS["stand-in"] = DarkBandScorer()
+    settings = acquisition.ScanTrialSettings(scenario=str(scenario), models=(("vessel", "stand-in"),),
+                                             max_sim_time_s=120.0)
+    config = ExperimentConfig(anatomies=["vessel_seen"], rotations_deg=[30.0], trials=1, seed=3)
+    spec, = make_trials(config)
+    rows = run_trials([spec], __import__("functools").partial(acquisition.scan_trial, settings), progress=False)
+    row = rows[0]
+    assert row["error"] is None, row["error"]
+    assert row["status"] == "done" and row["fine_moves"] == 6
+    assert row["max_force_N"] < 25.0
+    # The region rotates with the phantom: the planned plane still lies along the (rotated) vessel.
+    assert row["e_r_deg"] < 10.0 and row["e_d_mm"] < 5.0
+    summary = summarize(rows, config)
+    assert summary["anatomies"]["vessel_seen"]["rotations"]["30"]["n"] == 1
