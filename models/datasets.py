@@ -151,19 +151,39 @@ def pool_demonstrations(demos: Sequence[Demonstration], frames_per_demo: int = 1
     return PooledFrames(images=images, ranking=ranking)
 
 
+def resize_frames(frames: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """uint8 frames (N, rows, cols) resized to ``shape`` (rows, cols) with area averaging (no-op if equal)."""
+    import cv2
+
+    if tuple(frames.shape[1:]) == tuple(shape):
+        return frames
+    return np.stack([cv2.resize(f, (shape[1], shape[0]), interpolation=cv2.INTER_AREA) for f in frames])
+
+
 class PairSampler:
-    """Random batches of labelled pairs from pooled frames (seeded; augmentation optional)."""
+    """Random batches of labelled pairs from pooled frames (seeded; augmentation optional).
+
+    The pooled frames are kept at ``augment_scale`` times the network input size (area-averaged once);
+    augmentation runs at that resolution (its pixel magnitudes refer to it), then the network input is
+    made from it.  ``augment_scale = 0`` keeps the recorded resolution.
+    """
 
     def __init__(self, pooled: PooledFrames, network: NetworkConfig, seed: int = 0,
-                 augment: AugmentConfig | None = None):
+                 augment: AugmentConfig | None = None, augment_scale: int = 2):
         self.pooled = pooled
         self.network = network
         self.augment = augment
         self.rng = np.random.default_rng(seed)
+        if augment_scale:
+            H, W = network.image_size
+            shape = (min(H * augment_scale, pooled.images.shape[1]), min(W * augment_scale, pooled.images.shape[2]))
+            self.frames = resize_frames(pooled.images, shape)
+        else:
+            self.frames = pooled.images
 
     def images(self, indices: np.ndarray) -> torch.Tensor:
         """Network tensors (B, 1, H, W) of pooled frames ``indices``, augmented when configured."""
-        frames = self.pooled.images[indices]
+        frames = self.frames[indices]
         if self.augment is not None:
             frames = augment_batch(frames, self.rng, self.augment)
         return preprocess_images(frames, self.network)

@@ -33,7 +33,7 @@ import torch
 from sonographer.errors import ConfigError, DataError, SonographerError
 from sonographer.models.augment import AugmentConfig
 from sonographer.models.checkpoint import Checkpoint, check_compatible, load_checkpoint, save_checkpoint
-from sonographer.models.datasets import Demonstration, PairSampler, pool_demonstrations
+from sonographer.models.datasets import Demonstration, PairSampler, pool_demonstrations, resize_frames
 from sonographer.models.evaluation import evaluate_demonstrations
 from sonographer.models.mine import Mine
 from sonographer.models.networks import METHODS, NetworkConfig, build_model, preprocess_images
@@ -51,6 +51,8 @@ class TrainConfig:
         k_re: the ranking coefficient of GPSR and MI-GPSR (10); k_re_ptr: PTR's (1, the paper's sigmoid(r2 - r1)).
         frames_per_demo: each demonstration is downsampled to this many frames (100).
         augment: apply the paper's augmentation to training images.
+        augment_scale: augmentation runs on frames resized to this multiple of the network input size
+            (0: the recorded size; 2 keeps augmentation cheap on a CPU).
         beta_kl: weight of the VAE's KL term (PTR, GPSR pre-training).
         w_rec, w_mi, w_rank: MI-GPSR loss weights.
         mine_hidden: hidden widths of the MINE statistics network.
@@ -69,6 +71,7 @@ class TrainConfig:
     k_re_ptr: float = 1.0
     frames_per_demo: int = 100
     augment: bool = True
+    augment_scale: int = 2
     beta_kl: float = 1.0
     w_rec: float = 1.0
     w_mi: float = 0.5
@@ -182,7 +185,8 @@ class _Learner:
             self.mine_optimizer.zero_grad()
             mine_loss.backward()
             self.mine_optimizer.step()
-            mi = self.mine.lower_bound(zr, zd)
+            # MI is never negative: an estimate below 0 is estimator error, not information to remove.
+            mi = self.mine.lower_bound(zr, zd).clamp_min(0.0)
             rec = ((m.reconstruct(zr1, zd1) - x1) ** 2).mean() + ((m.reconstruct(zr2, zd2) - x2) ** 2).mean()
             rank = ranking_loss(m.head(zr1), m.head(zr2), g, c.k_re)
             loss = c.w_rec * rec + c.w_mi * mi + c.w_rank * rank
@@ -242,7 +246,7 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
     pooled = pool_demonstrations(train_demos, config.frames_per_demo, mode)
     distance: GlobalDistance = pooled.ranking.distance
     augment = AugmentConfig() if config.augment else None
-    sampler = PairSampler(pooled, network, seed=config.seed, augment=augment)
+    sampler = PairSampler(pooled, network, seed=config.seed, augment=augment, augment_scale=config.augment_scale)
     step, best, history, best_state, elapsed, pretrained = 0, -math.inf, [], None, 0.0, 0
 
     if out.exists():
@@ -298,15 +302,19 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
     # GPSR: pre-train the VAE on many images first.
     if config.method == "gpsr" and pretrained < config.pretrain_steps:
         images = np.concatenate([d.frames for d in (pretrain_demos or train_demos)])
+        if config.augment_scale:
+            H, W = network.image_size
+            images = resize_frames(images, (min(H * config.augment_scale, images.shape[1]),
+                                            min(W * config.augment_scale, images.shape[2])))
         rng = np.random.default_rng(config.seed + 1)
-        pre_sampler = PairSampler(pooled, network, seed=config.seed + 2, augment=augment)
+        aug_rng = np.random.default_rng(config.seed + 2)
         with tqdm(total=config.pretrain_steps, initial=pretrained, desc="gpsr: pre-train VAE",
                   disable=not show_progress, unit="step") as bar:
             while pretrained < config.pretrain_steps:
                 batch = images[rng.integers(0, len(images), config.pretrain_batch)]
                 if augment is not None:
                     from sonographer.models.augment import augment_batch
-                    batch = augment_batch(batch, pre_sampler.rng, augment)
+                    batch = augment_batch(batch, aug_rng, augment)
                 logs = learner.pretrain_step(preprocess_images(batch, network))
                 pretrained += 1
                 bar.update(1)

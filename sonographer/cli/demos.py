@@ -84,7 +84,8 @@ def run_clean(args) -> int:
                                   args.test)
     for demo, kept, stat, p in zip(demos, result.kept, result.statistic, result.p_value):
         print(f"{demo.name:28s} {'kept' if kept else 'REJECTED':9s} statistic {stat:8.2f} p {p:.4f}")
-    print(f"{len(result.rejected)} of {len(demos)} rejected ({result.covariance} covariance, {result.test} test, "
+    test = result.test if result.covariance == "full" else "max-t (Sidak)"
+    print(f"{len(result.rejected)} of {len(demos)} rejected ({result.covariance} covariance, {test} test, "
           f"threshold {result.threshold:.2f} at significance {result.significance})")
     if args.report:
         write_json_report(args.report, {"demonstrations": [d.name for d in demos],

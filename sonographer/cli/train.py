@@ -66,8 +66,8 @@ def clean_by_phantom(demos, significance: float):
             continue
         result = clean_demonstrations(np.stack([d.X_RefI[-1] for d in group]), significance)
         kept += [d for d, k in zip(group, result.kept) if k]
-        rows.append({"phantom": phantom, "tested": True, "rejected": [group[k].name for k in result.rejected],
-                     **result.to_dict()})
+        rows.append({"phantom": phantom, "tested": True, **result.to_dict(),
+                     "rejected_names": [group[k].name for k in result.rejected]})
     return kept, rows
 
 
@@ -109,8 +109,8 @@ def run_train(args) -> int:
     if not args.no_clean:
         demos, cleaning = clean_by_phantom(demos, args.significance)
         for row in cleaning:
-            if row.get("rejected"):
-                print(f"cleaning {row['phantom']}: rejected {', '.join(row['rejected'])}")
+            if row.get("rejected_names"):
+                print(f"cleaning {row['phantom']}: rejected {', '.join(row['rejected_names'])}")
     rng = np.random.default_rng(args.seed)
     train, val = [], []
     for phantom in sorted({d.phantom for d in demos}):

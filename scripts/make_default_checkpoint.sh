@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Makes the shipped default reward checkpoints models/checkpoints/mi_gpsr_{vessel,heart,kidney}.pt.
+#
+# 1. Records 10 scripted-expert demonstrations per seen phantom (demonstration 9 ends off target, so that
+#    cleaning has something to reject) unless DEMOS already holds them.
+# 2. Trains MI-GPSR on 6 clean demonstrations per phantom (5 for training, 1 for validation), as the paper.
+#
+# Usage: scripts/make_default_checkpoint.sh [DEMOS_DIR] [MODE]   (defaults: runs/demos kinematic)
+# MODE is "kinematic" (B-mode simulator along the commanded trajectory) or "station" (the simulated iiwa).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+DEMOS=${1:-runs/demos}
+MODE=${2:-kinematic}
+export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+# The network and training settings of the shipped checkpoints (see docs/reward.md).
+TRAIN_FLAGS=(--method mi-gpsr --select 6 --validation 1 --steps 2000 --image-size 32 32 --channels 8 16 32
+             --pool-rows --normalization standardize --seed 0 --overwrite)
+seed=0
+for anatomy in vessel heart kidney; do
+  folder="$DEMOS/${anatomy}_seen"
+  if ! ls "$folder"/*.igs.mha >/dev/null 2>&1; then
+    sonographer demos record --phantom "${anatomy}_seen" --count 10 --seed "$seed" --off-target 9 \
+      --"$MODE" --out "$folder"
+  fi
+  sonographer train "${TRAIN_FLAGS[@]}" --demos "$folder" --out "models/checkpoints/mi_gpsr_${anatomy}.pt" \
+    --report "models/checkpoints/mi_gpsr_${anatomy}.json"
+  seed=$((seed + 1))
+done
+ls -l models/checkpoints/

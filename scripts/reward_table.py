@@ -1,0 +1,48 @@
+"""Collects scripts/reward_experiment.sh's evaluation reports into one table (markdown on stdout + JSON).
+
+Usage: python scripts/reward_table.py OUT_DIR   (writes OUT_DIR/table.json and OUT_DIR/table.md)
+"""
+
+import json
+import sys
+from pathlib import Path
+
+
+def main(out_dir: str) -> None:
+    out = Path(out_dir)
+    rows = []
+    for path in sorted(out.glob("*.seen_test.json")):
+        name = path.name.split(".")[0]
+        method, anatomy = name.rsplit("_", 1)
+        row = {"method": method, "anatomy": anatomy}
+        for split in ("seen_test", "unseen"):
+            report = out / f"{name}.{split}.json"
+            if report.exists():
+                data = json.loads(report.read_text())
+                lows = [d["last_frame_reward"] for d in data["demonstrations"]]
+                row[split] = {"spearman": data["spearman"], "last_frame_reward": data["last_frame_reward"],
+                              "min_last_frame_reward": min(lows), "count": len(lows)}
+        train = out / f"{name}.train.json"
+        if train.exists():
+            t = json.loads(train.read_text())
+            row["train_seconds"] = t["seconds"]
+            row["rejected"] = [n for c in t["cleaning"] for n in c.get("rejected_names", [])]
+        rows.append(row)
+    order = {"ptr": 0, "gpsr": 1, "mi-gpsr": 2}
+    rows.sort(key=lambda r: (r["anatomy"], order.get(r["method"], 9)))
+    lines = ["| anatomy | method | seen phantom, unseen demos: Spearman | last frame (min) | unseen phantom: Spearman "
+             "| last frame (min) | train s |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        s, u = r.get("seen_test", {}), r.get("unseen", {})
+        fmt = lambda d, k: f"{d[k]:.3f}" if k in d and d[k] is not None else "-"
+        lines.append(f"| {r['anatomy']} | {r['method']} | {fmt(s, 'spearman')} | {fmt(s, 'last_frame_reward')} "
+                     f"({fmt(s, 'min_last_frame_reward')}) | {fmt(u, 'spearman')} | {fmt(u, 'last_frame_reward')} "
+                     f"({fmt(u, 'min_last_frame_reward')}) | {r.get('train_seconds', 0):.0f} |")
+    text = "\n".join(lines) + "\n"
+    (out / "table.md").write_text(text)
+    (out / "table.json").write_text(json.dumps(rows, indent=2) + "\n")
+    print(text)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else "runs/reward_experiment")

@@ -1,0 +1,63 @@
+"""The reward CLI: bench mine's JSON, demos clean, train + reward evaluate, one-line errors."""
+
+import json
+
+import numpy as np
+
+from reward_synthetic import make_demos
+from sonographer.cli import main
+from sonographer.geometry import ImageGeometry
+from sonographer.tracked.sequence import TrackedSequence, write_sequence
+
+
+def _write_demos(folder, demos):
+    folder.mkdir(parents=True, exist_ok=True)
+    for demo in demos:
+        geometry = ImageGeometry(depth_m=0.02, rows=demo.frames.shape[1], cols=demo.frames.shape[2])
+        seq = TrackedSequence.from_probe_poses(demo.frames, demo.X_RefI, geometry, demo.timestamps_s,
+                                               demo.contact_force_N, metadata={"phantom": demo.phantom})
+        write_sequence(seq, folder / f"{demo.name}.igs.mha")
+    return folder
+
+
+def test_bench_mine_report(tmp_path):
+    report = tmp_path / "mine.json"
+    assert main(["bench", "mine", "--dims", "1", "--rhos", "0", "0.5", "--steps", "50", "--report", str(report)]) == 0
+    cases = json.loads(report.read_text())["cases"]
+    assert [c["rho"] for c in cases] == [0.0, 0.5]
+    for c in cases:
+        assert set(c) == {"d", "rho", "true_mi", "estimate", "steps", "seconds"}
+        assert c["steps"] == 50 and c["d"] == 1
+    assert cases[1]["true_mi"] == -0.5 * np.log(1 - 0.25)
+
+
+def test_clean_train_evaluate_round_trip(tmp_path, capsys):
+    demos = make_demos(9, seed=5, off_target=(2,))
+    folder = _write_demos(tmp_path / "demos", demos)
+    clean = tmp_path / "clean.json"
+    assert main(["demos", "clean", "--demos", str(folder), "--report", str(clean)]) == 0
+    assert json.loads(clean.read_text())["rejected_names"] == ["synthetic_02"]
+    ckpt, train_report = tmp_path / "m.pt", tmp_path / "train.json"
+    assert main(["train", "--method", "gpsr", "--demos", str(folder), "--out", str(ckpt), "--steps", "40",
+                 "--pretrain-steps", "20", "--image-size", "16", "16", "--channels", "4", "8", "--latent", "4",
+                 "--report", str(train_report)]) == 0
+    train = json.loads(train_report.read_text())
+    assert "synthetic_02" not in train["train_demonstrations"] + train["validation_demonstrations"]
+    assert len(train["validation_demonstrations"]) == 1
+    report, plot = tmp_path / "eval.json", tmp_path / "eval.png"
+    assert main(["reward", "evaluate", "--model", str(ckpt), "--demos", str(folder), "--report", str(report),
+                 "--plot", str(plot)]) == 0
+    ev = json.loads(report.read_text())
+    assert {"spearman", "last_frame_reward", "per_phantom", "demonstrations"} <= set(ev)
+    assert len(ev["demonstrations"]) == 9 and "synthetic" in ev["per_phantom"]
+    assert plot.stat().st_size > 1000
+    # Bad inputs: one line, exit code 2.
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    capsys.readouterr()
+    assert main(["reward", "evaluate", "--model", str(bad), "--demos", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert "corrupt" in err and len(err.strip().splitlines()) == 1
+    assert main(["train", "--demos", str(folder), "--out", str(ckpt), "--steps", "40", "--image-size", "16", "16",
+                 "--channels", "4", "8", "--latent", "4", "--method", "gpsr"]) == 2
+    assert "finished checkpoint" in capsys.readouterr().err
