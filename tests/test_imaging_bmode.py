@@ -183,9 +183,9 @@ def test_strong_reflector_casts_a_shadow_of_the_predicted_depth():
     assert env2[top_row - 2:top_row + 2, cols].max(axis=0).mean() > 30 * np.median(env2)
 
 
-@pytest.mark.parametrize("preset", ["vascular", "exvivo"])
-def test_speckle_snr_and_size_match_the_pulse_and_beam(preset):
-    s = speckle_at_focus(preset)
+@pytest.mark.parametrize("preset,tilt_deg", [("vascular", 0.0), ("exvivo", 0.0), ("vascular", 17.0)])
+def test_speckle_snr_and_size_match_the_pulse_and_beam(preset, tilt_deg):
+    s = speckle_at_focus(preset, tilt_deg=tilt_deg)
     assert s["speckle_snr"] == pytest.approx(RAYLEIGH_SNR, abs=0.1)
     assert abs(s["axial_relative_error"]) < 0.25
     assert abs(s["lateral_relative_error"]) < 0.25
@@ -213,3 +213,24 @@ def test_bad_poses_and_names_raise_one_line_errors(vessel_sim):
             vessel_sim.image(probe_pose_from_vector(0.2, 0.0, 0.0))
         except err as e:
             assert "\n" not in str(e)
+
+
+def test_beam_direction_bins_share_the_scatterers():
+    """Crossing a 5 deg beam-direction bin (2.4 -> 2.6 deg tilt) keeps the speckle as correlated as a
+    step of the same size inside a bin (2.4 -> 2.2 deg)."""
+    from sonographer.imaging.bmode import beam_bin
+
+    assert beam_bin(np.array([0.0, 0.0, -1.0]), 5.0) == (0.0, 0.0, -1.0)
+    tilted = np.array([np.sin(np.deg2rad(10.0)), 0.0, -np.cos(np.deg2rad(10.0))])
+    assert np.allclose(beam_bin(tilted, 5.0), tilted)
+    sim = BModeSimulator("calibration_speckle", "vascular")
+
+    def env(rx_deg):
+        return sim.envelope2(probe_pose_from_vector(0.0, 0.0, 0.0, np.deg2rad(rx_deg), 0.0, 0.3))
+
+    def corr(a, b):
+        return np.mean([np.corrcoef(a[r], b[r])[0, 1] for r in range(20, 240)])
+
+    a = env(2.4)
+    across, within = corr(a, env(2.6)), corr(a, env(2.2))
+    assert within > 0.8 and across > within - 0.05

@@ -6,9 +6,10 @@ Model (Bamber & Dickinson 1980; COLE, Gao et al. 2009), per image, on the pixel 
 1. **Scatterers belong to the phantom.**  The complex baseband scatterer field of a phantom is a
    3-D random field fixed in Ph: white complex Gaussian scatterers (density, bright clumps and seed
    from the phantom's :class:`~sonographer.imaging.phantoms.Texture`) on a fine lattice, already
-   convolved with the part of the point-spread function (PSF) that does not depend on the probe
-   orientation about the vertical: the axial pulse envelope along z_Ph (Gaussian, FWHM from frequency
-   and bandwidth) and an isotropic horizontal Gaussian with the focal lateral width.  It is stored as
+   convolved with the part of the point-spread function (PSF) that does not depend on the probe's
+   rotation about its beam: the axial pulse envelope along the beam (Gaussian, FWHM from frequency
+   and bandwidth; the beam direction rounded to a 5 degree grid, one tile per bin, all from the same
+   scatterers) and an isotropic Gaussian across the beam with the focal lateral width.  It is stored as
    a periodic tile (3.8 x 4.8 x 4.8 mm, 4 MB, small enough to stay in cache), rotated by a fixed oblique rotation so that image planes cut it
    at irrational angles and show no repeats.  A tissue point therefore gives the same speckle from
    every pose; a probe translated in its plane sees the same pattern shifted.
@@ -38,6 +39,7 @@ Units: SI inside; images are uint8 (rows, cols) with row 0 at the probe face.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -69,6 +71,9 @@ class BModeConfig:
             0 dB tissue.
         specular_angle_power: the specular echo scales with cos(incidence)^power.
         noise_floor_db: electronic noise RMS relative to the speckle RMS of a 0 dB tissue, dB.
+        beam_bin_deg: the scatterer tile's axial PSF follows the beam direction rounded to this grid
+            (one tile per direction bin, built on first use, about 0.1 s; same scatterers in all).
+        max_tiles: direction tiles kept per simulator (4 MB each), least recently used dropped.
     """
 
     elevation_sheets: int = 7
@@ -82,6 +87,8 @@ class BModeConfig:
     specular_gain: float = 150.0
     specular_angle_power: float = 4.0
     noise_floor_db: float = -65.0
+    beam_bin_deg: float = 5.0
+    max_tiles: int = 16
 
 
 _TILE_ROTATION = rot_z(np.deg2rad(31.7)) @ rot_x(np.deg2rad(7.3)) @ rot_y(np.deg2rad(4.1))
@@ -93,24 +100,10 @@ def speckle_sigmas_m(preset: Preset) -> tuple[float, float]:
     return preset.axial_fwhm_m() / FWHM_PER_SIGMA, preset.lateral_fwhm_m() / FWHM_PER_SIGMA
 
 
-@lru_cache(maxsize=3)
-def scatterer_tile(texture: Texture, seed: int, sigma_axial_m: float, sigma_horizontal_m: float,
-                   shape: tuple[int, int, int], spacing_m: tuple[float, float, float]) -> np.ndarray:
-    """The phantom's PSF-filtered complex scatterer field as a periodic tile.
-
-    Args:
-        texture: scatterer density, clumps and seed.
-        seed: simulator seed, mixed with ``texture.seed``.
-        sigma_axial_m: amplitude-PSF sigma along z_Ph (the pulse envelope), metres.
-        sigma_horizontal_m: isotropic horizontal amplitude-PSF sigma, metres.
-        shape: (nz, ny, nx) voxels, powers of two.
-        spacing_m: (hz, hy, hx) voxel size, metres.
-
-    Returns:
-        complex64 (nz, ny, nx) with mean |T|^2 = 1 (read-only).  Tile voxel (k, j, i) sits at
-        ``R_PhT @ (i hx, j hy, k hz)`` in Ph (plus a seeded offset added by the simulator).
-    """
-    nz, ny, nx = shape
+@lru_cache(maxsize=4)
+def _white_spectrum(texture: Texture, seed: int, shape: tuple[int, int, int],
+                    spacing_m: tuple[float, float, float]) -> np.ndarray:
+    """FFT (complex64 (nz, ny, nx), read-only) of the phantom's white scatterer lattice (see scatterer_tile)."""
     hz, hy, hx = spacing_m
     rng = np.random.default_rng([int(texture.seed), int(seed), 0x5CA7])
     voxel_mm3 = hz * hy * hx * 1e9
@@ -122,29 +115,77 @@ def scatterer_tile(texture: Texture, seed: int, sigma_axial_m: float, sigma_hori
     if texture.clump_fraction > 0.0 and texture.clump_density_per_mm3 > 0.0:
         p_clump = min(1.0, texture.clump_density_per_mm3 * voxel_mm3)
         field *= np.float32(np.sqrt((1.0 - texture.clump_fraction) / p_fine))
-        clumps = (rng.random(shape, dtype=np.float32) < p_clump)
-        idx = np.flatnonzero(clumps)
+        idx = np.flatnonzero(rng.random(shape, dtype=np.float32) < p_clump)
         amp = np.sqrt(texture.clump_fraction / p_clump)
         field.reshape(-1)[idx] += (amp * np.exp(2j * np.pi * rng.random(idx.size))).astype(np.complex64)
-    # Gaussian amplitude PSF with covariance diag(sh^2, sh^2, sa^2) in Ph, expressed in tile axes.
+    spectrum = scipy.fft.fftn(field, overwrite_x=True, workers=1).astype(np.complex64)
+    spectrum.setflags(write=False)
+    return spectrum
+
+
+@lru_cache(maxsize=8)
+def scatterer_tile(texture: Texture, seed: int, sigma_axial_m: float, sigma_horizontal_m: float,
+                   shape: tuple[int, int, int], spacing_m: tuple[float, float, float],
+                   beam_Ph: tuple[float, float, float] = (0.0, 0.0, -1.0)) -> np.ndarray:
+    """The phantom's PSF-filtered complex scatterer field as a periodic tile.
+
+    The white scatterer lattice (complex Gaussian amplitudes, Bernoulli-thinned to the texture's
+    density, plus bright clumps) is the same for every beam direction; it is convolved with a
+    Gaussian amplitude PSF of sigma ``sigma_axial_m`` along the beam direction ``beam_Ph`` and
+    ``sigma_horizontal_m`` in the plane perpendicular to it (lateral and elevation).
+
+    Args:
+        texture: scatterer density, clumps and seed.
+        seed: simulator seed, mixed with ``texture.seed``.
+        sigma_axial_m: amplitude-PSF sigma along the beam (the pulse envelope), metres.
+        sigma_horizontal_m: amplitude-PSF sigma across the beam, metres.
+        shape: (nz, ny, nx) voxels, powers of two.
+        spacing_m: (hz, hy, hx) voxel size, metres.
+        beam_Ph: unit beam direction in Ph (default straight down).
+
+    Returns:
+        complex64 (nz, ny, nx) with mean |T|^2 = 1 (read-only).  Tile voxel (k, j, i) sits at
+        ``R_PhT @ (i hx, j hy, k hz)`` in Ph (plus a seeded offset added by the simulator).
+    """
+    nz, ny, nx = shape
+    hz, hy, hx = spacing_m
+    d = np.asarray(beam_Ph, dtype=float)
+    d /= np.linalg.norm(d)
+    cov_Ph = sigma_horizontal_m ** 2 * np.eye(3) + (sigma_axial_m ** 2 - sigma_horizontal_m ** 2) * np.outer(d, d)
     R_PhT = _TILE_ROTATION
-    cov_T = R_PhT.T @ np.diag([sigma_horizontal_m ** 2, sigma_horizontal_m ** 2, sigma_axial_m ** 2]) @ R_PhT
+    cov_T = R_PhT.T @ cov_Ph @ R_PhT
     kz = 2 * np.pi * np.fft.fftfreq(nz, hz).astype(np.float32)
     ky = 2 * np.pi * np.fft.fftfreq(ny, hy).astype(np.float32)
     kx = 2 * np.pi * np.fft.fftfreq(nx, hx).astype(np.float32)
-    spectrum = scipy.fft.fftn(field, overwrite_x=True, workers=1)
-    del field
     K = (kx[None, None, :], ky[None, :, None], kz[:, None, None])
     quad = np.zeros(shape, dtype=np.float32)
     for a in range(3):
         for b in range(3):
             quad += np.float32(cov_T[a, b]) * (K[a] * K[b])
-    spectrum *= np.exp(-0.5 * quad)
+    spectrum = _white_spectrum(texture, seed, shape, spacing_m) * np.exp(-0.5 * quad)
     del quad
     tile = scipy.fft.ifftn(spectrum, overwrite_x=True, workers=1).astype(np.complex64)
     tile /= np.sqrt(np.mean(np.abs(tile) ** 2))
     tile.setflags(write=False)
     return tile
+
+
+def beam_bin(ez_Ph: np.ndarray, step_deg: float) -> tuple[float, float, float]:
+    """The beam direction ``ez_Ph`` (unit, pointing into the tissue) rounded to a grid of about
+    ``step_deg`` degrees (tilt rings, azimuths spaced about ``step_deg`` along each ring); straight
+    down within half a step.  Returns a unit vector as a tuple (a cache key)."""
+    ez = np.asarray(ez_Ph, dtype=float)
+    tilt = float(np.arccos(np.clip(-ez[2], -1.0, 1.0)))
+    step = np.deg2rad(step_deg)
+    k = int(round(tilt / step))
+    if k == 0:
+        return (0.0, 0.0, -1.0)
+    t = k * step
+    n_az = max(1, int(round(2 * np.pi * np.sin(t) / step)))
+    az = np.arctan2(ez[1], ez[0])
+    a = (round(az / (2 * np.pi / n_az)) % n_az) * (2 * np.pi / n_az)
+    return (round(float(np.sin(t) * np.cos(a)), 12), round(float(np.sin(t) * np.sin(a)), 12),
+            round(float(-np.cos(t)), 12))
 
 
 def _check_transform(X: np.ndarray, name: str) -> np.ndarray:
@@ -185,9 +226,8 @@ class BModeSimulator:
             if n & (n - 1):
                 raise SonographerError(f"tile_shape {config.tile_shape} must be powers of two")
         self._sigma_axial, self._sigma_h = speckle_sigmas_m(self.preset)
-        self._tile = scatterer_tile(self.phantom.texture, self.seed, self._sigma_axial, self._sigma_h,
-                                    tuple(config.tile_shape), tuple(config.tile_spacing_m))
-        self._tile_flat = self._tile.reshape(-1)
+        self._tiles: OrderedDict[tuple[float, float, float], np.ndarray] = OrderedDict()
+        self._tile_flat = self._tile_for((0.0, 0.0, -1.0))
         rng = np.random.default_rng([int(self.phantom.texture.seed), self.seed, 0x0FF5])
         self._tile_offset_Ph = rng.uniform(-1.0, 1.0, 3)
         self._shift_y = int(np.log2(nx))
@@ -198,6 +238,18 @@ class BModeSimulator:
         self._precompute_geometry()
 
     # ------------------------------------------------------------------------------ precomputation
+    def _tile_for(self, beam: tuple[float, float, float]) -> np.ndarray:
+        """Flat scatterer tile whose axial PSF runs along the binned beam direction ``beam``."""
+        if beam in self._tiles:
+            self._tiles.move_to_end(beam)
+        else:
+            cfg = self.config
+            self._tiles[beam] = scatterer_tile(self.phantom.texture, self.seed, self._sigma_axial, self._sigma_h,
+                                               tuple(cfg.tile_shape), tuple(cfg.tile_spacing_m), beam).reshape(-1)
+            while len(self._tiles) > max(1, cfg.max_tiles):
+                self._tiles.popitem(last=False)
+        return self._tiles[beam]
+
     def _tissue_tables(self) -> None:
         tissues = self.phantom.tissues
         # Index len(tissues) is the couplant (gel film between a lifted face and the surface).
@@ -302,6 +354,7 @@ class BModeSimulator:
         if P_r[:, 2].max() + np.abs(self._x_c).max() * abs(ex[2]) > 0.0:   # some pixels above the surface
             above = (P_r[:, 2, None] + P_c[None, :, 2]) > 0.0
             labels[above & coupled[None, :]] = self._couplant
+        self._tile_flat = self._tile_for(beam_bin(ez, cfg.beam_bin_deg))
         field = self._speckle(P_r, P_c, ey)
         field *= self._echo[labels]
         loss_db, spec = self._losses_and_echoes(labels)

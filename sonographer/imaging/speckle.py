@@ -55,11 +55,12 @@ def speckle_size(envelope: np.ndarray, dz: float, dx: float, max_lag: int = 64) 
     return axial, lateral
 
 
-def speckle_at_focus(preset_name: str, seed: int = 0) -> dict[str, float]:
+def speckle_at_focus(preset_name: str, seed: int = 0, tilt_deg: float = 0.0) -> dict[str, float]:
     """Speckle SNR and FWHM at the focus of ``preset_name`` on a grid fine enough for the pulse.
 
     Homogeneous fully developed speckle (``calibration_speckle``), envelope before log compression,
     a window of +-4 mm around the transmit focus; figures in mm with the pulse/beam predictions.
+    ``tilt_deg`` tilts the probe about its long axis (the beam leaves the vertical).
     """
     from sonographer.geometry import ImageGeometry, probe_pose_from_vector
     from sonographer.imaging.bmode import BModeSimulator
@@ -69,7 +70,7 @@ def speckle_at_focus(preset_name: str, seed: int = 0) -> dict[str, float]:
     dz = preset.axial_fwhm_m() / 5
     geometry = ImageGeometry(depth_m=preset.depth_m, rows=int(round(preset.depth_m / dz)), cols=1024)
     sim = BModeSimulator("calibration_speckle", preset, geometry=geometry, seed=seed)
-    env = sim.envelope(probe_pose_from_vector(0.005, 0.01, 0.0, 0.0, 0.0, 0.4), 5.0)
+    env = sim.envelope(probe_pose_from_vector(0.005, 0.01, 0.0, np.deg2rad(tilt_deg), 0.0, 0.4), 5.0)
     r0, w = int(preset.focus_m / geometry.dz), int(0.004 / geometry.dz)
     r0 = min(r0, geometry.rows - w - 1)
     region = env[r0 - w:r0 + w, 100:-100]
