@@ -25,6 +25,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,7 +35,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from sonographer.errors import SonographerError
 from sonographer.geometry import PROBE_WIDTH_M, ImageGeometry, probe_pose_from_vector
-from sonographer.planning.coarse import check_image_shape, slice_geometry
+from sonographer.planning.coarse import check_image_shape, model_input_size, slice_geometry
 from sonographer.planning.metrics import phantom_errors
 from sonographer.planning.scan_path import (ScanPath, check_region_on_surface, check_region_reachable,
                                             plan_scan_path)
@@ -152,7 +153,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
                                     compounding=scan.compounding)
     planner = builder.AddNamedSystem("coarse_planner", CoarsePlannerSystem(
         scorer.score, slice_geometry(scorer.image_shape, preset.depth_m), scenario.planner, compounding,
-        progress=progress))
+        progress=progress, input_size=model_input_size(scorer)))
     reward = builder.AddNamedSystem("reward", RewardSystem(scorer))
     supervisor = builder.AddNamedSystem("supervisor", FineSearchSupervisor(
         sweep_plan, scenario.fine_search, force, scan.hover_mm * 1e-3, contact_speed_m_s=contact_speed))
@@ -258,7 +259,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=None, desc="scan", unit=" sim s", leave=False,
+        bar = tqdm(total=None, desc="scan", unit=" sim s", leave=False, mininterval=1.0,
                    bar_format="{desc} [{postfix}]: {n:.1f} sim s [{elapsed}]")
     marks = {"last": 0.0, "phase": -1}
 
@@ -269,7 +270,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
             marks["phase"] = phase
             if bar is not None:
                 bar.set_postfix_str(PHASES[phase])
-        if bar is not None and t - marks["last"] >= 0.1:
+        if bar is not None and t - marks["last"] >= 0.5:
             bar.update(t - marks["last"])
             marks["last"] = t
         if phase in (DONE, FAILED):
@@ -331,6 +332,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
             "coarse_plan_s": timings["total"],
             "coarse_slice_ms_per_image": 1e3 * timings["slice"] / max(1, coarse.n_images),
             "coarse_reward_ms_per_image": 1e3 * timings["score"] / max(1, coarse.n_images),
+            "coarse_slice_shape": list(coarse.slice_shape) if coarse.slice_shape else None,
             "coarse_e_d_mm": coarse_errors.position_m * 1e3,
             "coarse_e_r_deg": math.degrees(coarse_errors.rotation_rad),
             "coarse_reward": coarse.reward, "coarse_smoothed_reward": coarse.smoothed_reward,
@@ -349,6 +351,26 @@ def _offset_report(o: np.ndarray | None) -> dict[str, float] | None:
     if o is None:
         return None
     return {"dx_mm": o[0] * 1e3, "dy_mm": o[1] * 1e3, "drz_deg": math.degrees(o[2]), "drx_deg": math.degrees(o[3])}
+
+
+def explicit_imaging_size(scenario_path) -> bool:
+    """True when the scenario file itself sets ``imaging.rows`` or ``imaging.cols``."""
+    import yaml
+
+    try:
+        raw = yaml.safe_load(Path(scenario_path).read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        return False
+    imaging = raw.get("imaging") if isinstance(raw, dict) else None
+    return isinstance(imaging, dict) and ("rows" in imaging or "cols" in imaging)
+
+
+def match_live_image_size(scenario, scorer, scenario_path) -> None:
+    """Sets the live image size to the reward model's, unless the scenario file sets it (then a mismatch
+    is the user's to fix and the acquisition diagram refuses it with a clear error)."""
+    if not explicit_imaging_size(scenario_path):
+        scenario.imaging.rows, scenario.imaging.cols = (int(v) for v in scorer.image_shape)
+
 
 
 @dataclass(frozen=True)
@@ -384,7 +406,8 @@ def scan_trial(settings: ScanTrialSettings, spec) -> dict[str, Any]:
     """One experiment trial: the scenario with ``spec``'s phantom, rotation, seed and start pose.
 
     The phantom is rotated by ``spec.phantom_yaw_deg`` about its placement point; organs use the
-    "exvivo" imaging preset and vessels "vascular"; the live image size follows the reward model.
+    "exvivo" imaging preset and vessels "vascular"; the live image size follows the reward model unless
+    the scenario file sets ``imaging.rows/cols``.
     Returns the trial's ``e_d_mm``, ``e_r_deg``, ``max_force_N``, ``fine_moves``, ``n_coarse_images``,
     ``coarse_plan_s`` and its status.
     """
@@ -393,10 +416,14 @@ def scan_trial(settings: ScanTrialSettings, spec) -> dict[str, Any]:
 
     from .station import phantom_pose_in_world
 
+    from sonographer.scenario import resolve_scenario_path
+
     scenario = load_scenario(settings.scenario)
     phantom = get_phantom(spec.anatomy)
     scorer = _trial_scorer(phantom.kind, settings)
     rows, cols = scorer.image_shape
+    if explicit_imaging_size(resolve_scenario_path(settings.scenario)):
+        rows, cols = scenario.imaging.rows, scenario.imaging.cols  # a mismatch is then refused clearly
     scenario = dataclasses.replace(
         scenario, random_seed=spec.seed,
         phantom=dataclasses.replace(scenario.phantom, name=spec.anatomy, yaw_deg=spec.phantom_yaw_deg),

@@ -65,14 +65,16 @@ class CoarsePlannerSystem(LeafSystem):
         progress: show the coarse planner's tqdm bar.
         raise_errors: re-raise planning errors (a ``SonographerError`` stops the simulation with its
             message) instead of reporting ``coarse_ready = -1``.
+        input_size: the reward network's own input size, for a coarser slicing grid
+            (``planner.slice_oversample``; see :func:`sonographer.planning.coarse.virtual_slice_shape`).
     """
 
     def __init__(self, score: Callable[[np.ndarray], np.ndarray], geometry: ImageGeometry,
                  planner: CoarsePlannerConfig, compounding, period_s: float = 0.01, progress: bool = False,
-                 raise_errors: bool = True):
+                 raise_errors: bool = True, input_size: tuple[int, int] | None = None):
         super().__init__()
         self._score, self._geometry, self._planner, self._compounding = score, geometry, planner, compounding
-        self._progress, self._raise = progress, raise_errors
+        self._progress, self._raise, self._input_size = progress, raise_errors, input_size
         self.DeclareAbstractInputPort("sequence", AbstractValue.Make(TrackedSequence(
             frames=np.zeros((0, 1, 1), np.uint8), X_RefImage=np.zeros((0, 4, 4)), timestamps_s=np.zeros(0),
             pixel_spacing_m=np.ones(2))))
@@ -100,7 +102,8 @@ class CoarsePlannerSystem(LeafSystem):
         sequence: TrackedSequence = self.GetInputPort("sequence").Eval(context)
         try:
             box.volume, box.result, box.compound_s = plan_from_sequence(
-                sequence, self._score, self._geometry, self._planner, self._compounding, self._progress)
+                sequence, self._score, self._geometry, self._planner, self._compounding, self._progress,
+                self._input_size)
             discrete_state.set_value(self._ready, [1.0])
         except DataError as error:
             box.error = str(error)
@@ -127,7 +130,7 @@ class CoarsePlannerSystem(LeafSystem):
 
 
 def plan_from_sequence(sequence: TrackedSequence, score, geometry: ImageGeometry, planner: CoarsePlannerConfig,
-                       compounding, progress: bool = False):
+                       compounding, progress: bool = False, input_size: tuple[int, int] | None = None):
     """Compounds ``sequence`` (reference W) and plans on the volume.
 
     The virtual probe face sits at the median recorded probe height, so that virtual slices start at the
@@ -147,5 +150,6 @@ def plan_from_sequence(sequence: TrackedSequence, score, geometry: ImageGeometry
     volume = compound(sequence, compounding)
     compound_s = time.perf_counter() - t0
     surface_z = float(np.median(sequence.X_RefProbe[:, 2, 3])) if sequence.X_RefProbe is not None else None
-    result = coarse_plan_volume(volume, score, geometry, planner, surface_z_m=surface_z, progress=progress)
+    result = coarse_plan_volume(volume, score, geometry, planner, surface_z_m=surface_z, progress=progress,
+                                input_size=input_size)
     return volume, result, compound_s

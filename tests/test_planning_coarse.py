@@ -175,3 +175,33 @@ def test_tilted_plane_must_stay_over_the_mask():
     paper_rule = make_pose_grid(mask, CoarsePlannerConfig(**{**config.__dict__, "full_image": False}), 0.0,
                                 depth_m=0.05)
     assert list(paper_rule.valid[ix, iy, 0]) == [True, True, True]
+
+
+def test_virtual_slice_shape_and_repeat_upsampling():
+    from sonographer.planning.coarse import VolumeSliceReward, virtual_slice_shape
+
+    assert virtual_slice_shape((256, 256), (32, 32), 2) == (64, 64)
+    assert virtual_slice_shape((256, 256), (32, 32), 0) == (256, 256)  # off
+    assert virtual_slice_shape((128, 128), (64, 64), 2) == (128, 128)  # nothing to save
+    assert virtual_slice_shape((100, 100), (32, 32), 2) == (100, 100)  # does not divide
+    assert virtual_slice_shape((256, 256), None, 2) == (256, 256)      # unknown network size
+    volume, _, _ = _vessel_volume()
+    seen = {}
+
+    def score(images):
+        seen["images"] = images
+        return images.reshape(len(images), -1).mean(axis=1)
+
+    coarse = ImageGeometry(depth_m=0.04, rows=16, cols=16)
+    reward = VolumeSliceReward(volume, coarse, score, upsample=(4, 4))
+    from sonographer.geometry import probe_pose_from_vector
+    poses = np.stack([probe_pose_from_vector(0.003, -0.004, -0.0003, rz=math.radians(30))])
+    reward(poses)
+    images = seen["images"]
+    assert images.shape == (1, 64, 64) and images.dtype == np.uint8
+    # Each sliced pixel became a 4 x 4 block: area averaging (what the network does) gives it back.
+    import cv2
+    from sonographer.imaging.slicing import slice_volume
+    direct = slice_volume(volume, poses, coarse, dtype=np.uint8)
+    back = cv2.resize(images[0].astype(np.float32), (16, 16), interpolation=cv2.INTER_AREA)
+    np.testing.assert_array_equal(back, direct[0].astype(np.float32))

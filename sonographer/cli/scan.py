@@ -115,7 +115,7 @@ def run_scan_command(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from sonographer.diagrams.acquisition import RunScan
+    from sonographer.diagrams.acquisition import RunScan, match_live_image_size
     from sonographer.imaging.phantoms import get_phantom
     from sonographer.reporting import atomic_write_bytes, check_output_path, write_json_report
     from sonographer.scenario import resolve_scenario_path
@@ -124,6 +124,7 @@ def run_scan_command(args: argparse.Namespace) -> int:
     scenario = scan_scenario(args)
     phantom = get_phantom(scenario.phantom.name)
     scorer, model_path = load_scorer(args.model, phantom.kind)
+    match_live_image_size(scenario, scorer, resolve_scenario_path(args.scenario))  # unless the file sets it
     inputs = [resolve_scenario_path(args.scenario), model_path]
     out = Path(args.out)
     report_path = check_output_path(args.report or out / "report.json", inputs)

@@ -64,7 +64,7 @@ def bench_plan(model: str | None = None, phantom_name: str = "vessel_seen", prog
     """Builds the default volume, runs the coarse planner with the paper's grid, returns the figures."""
     from sonographer.imaging.phantoms import get_phantom
     from sonographer.models.scoring import RewardScorer, default_checkpoint
-    from sonographer.planning.coarse import coarse_plan_volume, slice_geometry
+    from sonographer.planning.coarse import coarse_plan_volume, model_input_size, slice_geometry
     from sonographer.tracked.compounding import CompoundingConfig, compound
 
     phantom = get_phantom(phantom_name)
@@ -79,13 +79,15 @@ def bench_plan(model: str | None = None, phantom_name: str = "vessel_seen", prog
     depth = seq.pixel_spacing_m[1] * seq.image_shape[0]
     config = config or CoarsePlannerConfig()
     result = coarse_plan_volume(volume, scorer.score, slice_geometry(scorer.image_shape, depth), config,
-                                surface_z_m=float(np.median(seq.X_RefProbe[:, 2, 3])), progress=progress)
+                                surface_z_m=float(np.median(seq.X_RefProbe[:, 2, 3])), progress=progress,
+                                input_size=model_input_size(scorer))
     n = result.n_images
     t = result.timings_s
     plan_ms = 1e3 * t["total"] / n
     return {
         "phantom": phantom_name, "model": str(path), "image_shape": list(scorer.image_shape),
         "volume_shape_xyz": list(volume.shape_xyz), "sweep_frames": len(seq),
+        "network_input": list(model_input_size(scorer) or ()), "slice_shape": list(result.slice_shape),
         "n_images": n, "coarse_plan_s": t["total"],
         "slice_ms_per_image": 1e3 * t["slice"] / n, "reward_ms_per_image": 1e3 * t["score"] / n,
         "plan_ms_per_image": plan_ms, "paper_ms_per_image": PAPER_MS_PER_IMAGE,

@@ -233,6 +233,7 @@ class CoarseResult:
         n_images: number of virtual images sliced and scored.
         timings_s: wall times: ``grid``, ``slice``, ``score``, ``smooth``, ``total`` (slice/score are 0
             when the reward function does not report them).
+        slice_shape: rows x cols the virtual images were sliced at (None: not by slicing).
     """
 
     pose: np.ndarray
@@ -245,6 +246,7 @@ class CoarseResult:
     smoothed: np.ndarray
     n_images: int
     timings_s: dict[str, float]
+    slice_shape: tuple[int, int] | None = None
 
     def top_candidates(self, k: int = 200) -> tuple[np.ndarray, np.ndarray]:
         """The ``k`` valid poses with the best smoothed reward: (k, 4, 4) poses and (k,) smoothed rewards."""
@@ -270,24 +272,52 @@ def slice_geometry(model_shape: tuple[int, int], depth_m: float, width_m: float 
     return ImageGeometry(width_m=width_m, depth_m=depth_m, rows=h, cols=w)
 
 
+def model_input_size(scorer) -> tuple[int, int] | None:
+    """(H, W) the reward network resizes its images to (``scorer.checkpoint.network.image_size``), or None."""
+    size = getattr(getattr(getattr(scorer, "checkpoint", None), "network", None), "image_size", None)
+    return None if size is None else (int(size[0]), int(size[1]))
+
+
+def virtual_slice_shape(image_shape: tuple[int, int], input_size: tuple[int, int] | None,
+                        oversample: int) -> tuple[int, int]:
+    """Rows x cols to slice virtual images at, so that slicing does no work the network throws away.
+
+    The network area-averages its ``image_shape`` input down to ``input_size``; slicing at
+    ``oversample x input_size`` and repeating each pixel up to ``image_shape`` feeds it the mean of
+    ``oversample^2`` trilinear samples per network pixel.  Falls back to ``image_shape`` when
+    ``oversample`` is 0, the input size is unknown, or the sizes do not divide.
+    """
+    h, w = (int(v) for v in image_shape)
+    if not oversample or input_size is None:
+        return h, w
+    sh, sw = input_size[0] * oversample, input_size[1] * oversample
+    if sh >= h or sw >= w or h % sh or w % sw:
+        return h, w
+    return sh, sw
+
+
 class VolumeSliceReward:
     """Pose reward by slicing a volume and scoring the slices: ``poses (B, 4, 4) -> rewards (B,)``.
 
     Args:
         volume: the compounded volume (reference frame Ref).
-        geometry: image geometry of the virtual slices; its rows x cols must be the scorer's image shape.
-        score: function ``uint8 images (B, rows, cols) -> rewards (B,)`` (``RewardScorer.score``).
+        geometry: image geometry of the virtual slices (rows x cols as sliced).
+        score: function ``uint8 images (B, H, W) -> rewards (B,)`` (``RewardScorer.score``).
         slicer: ``(volume, X_RefI (B, 4, 4), geometry) -> images (B, rows, cols)``; defaults to
             :func:`sonographer.imaging.slicing.slice_volume`.
+        upsample: (fy, fx) integer pixel repetition from the sliced size to the scorer's ``(H, W)``
+            (see :func:`virtual_slice_shape`); (1, 1) when slicing at the scorer's size.
 
     Attributes ``slice_s`` and ``score_s`` accumulate wall time spent in each stage.
     """
 
     def __init__(self, volume: Volume, geometry: ImageGeometry, score: Callable[[np.ndarray], np.ndarray],
-                 slicer: Callable[[Volume, np.ndarray, ImageGeometry], np.ndarray] | None = None) -> None:
+                 slicer: Callable[[Volume, np.ndarray, ImageGeometry], np.ndarray] | None = None,
+                 upsample: tuple[int, int] = (1, 1)) -> None:
         if slicer is None:
             from sonographer.imaging.slicing import slice_volume as slicer
         self.volume, self.geometry, self.score, self.slicer = volume, geometry, score, slicer
+        self.upsample = (int(upsample[0]), int(upsample[1]))
         self.slice_s = 0.0
         self.score_s = 0.0
 
@@ -296,6 +326,9 @@ class VolumeSliceReward:
         images = self.slicer(self.volume, poses, self.geometry)
         if images.dtype != np.uint8:
             images = np.clip(np.rint(images), 0, 255).astype(np.uint8)
+        fy, fx = self.upsample
+        if fy > 1 or fx > 1:
+            images = np.repeat(np.repeat(images, fy, axis=1), fx, axis=2)
         t1 = time.perf_counter()
         rewards = np.asarray(self.score(images), dtype=float).reshape(-1)
         t2 = time.perf_counter()
@@ -350,16 +383,19 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
 
 def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray], geometry: ImageGeometry,
                        config: CoarsePlannerConfig | None = None, surface_z_m: float | None = None,
-                       progress: bool = False, slicer=None) -> CoarseResult:
+                       progress: bool = False, slicer=None, input_size: tuple[int, int] | None = None
+                       ) -> CoarseResult:
     """The whole coarse planner on a volume: grid over ``M_v``, slice, score, smooth, best pose.
 
     Args:
         volume: compounded volume in the reference frame (W in the acquisition diagram).
         score: ``uint8 (B, rows, cols) -> (B,)`` rewards, e.g. ``RewardScorer.score``.
-        geometry: virtual image geometry (rows x cols = the reward model's input size).
+        geometry: virtual image geometry (rows x cols = the reward model's image shape).
         config: grid and smoothing; defaults to the paper's values.
         surface_z_m: height of the virtual probe face in the reference frame; defaults to the top of the
             volume's covered region (the probe face during the sweep is just above it).
+        input_size: the network's own input size (:func:`model_input_size`); with
+            ``config.slice_oversample`` it sets a coarser slicing grid (:func:`virtual_slice_shape`).
     """
     config = config or CoarsePlannerConfig()
     if surface_z_m is None:
@@ -370,8 +406,11 @@ def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray]
     t0 = time.perf_counter()
     grid = make_pose_grid(volume.projection_mask(), config, surface_z_m, geometry.width_m, geometry.depth_m)
     t_grid = time.perf_counter() - t0
-    reward_fn = VolumeSliceReward(volume, geometry, score, slicer)
+    rows, cols = virtual_slice_shape((geometry.rows, geometry.cols), input_size, config.slice_oversample)
+    sliced = ImageGeometry(width_m=geometry.width_m, depth_m=geometry.depth_m, rows=rows, cols=cols)
+    reward_fn = VolumeSliceReward(volume, sliced, score, slicer, upsample=(geometry.rows // rows, geometry.cols // cols))
     result = plan_coarse(grid, reward_fn, config, progress=progress)
+    result.slice_shape = (rows, cols)
     result.timings_s["grid"] += t_grid
     result.timings_s["total"] += t_grid
     return result

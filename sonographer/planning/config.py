@@ -34,7 +34,7 @@ class ScanConfig:
     """
 
     region_mm: list[list[float]] = field(default_factory=list)
-    margin_mm: float = 20.0
+    margin_mm: float = 30.0
     overlap_mm: float = 5.0
     speed_mm_s: float = 15.0
     contact_force_n: float = 5.0
@@ -74,6 +74,9 @@ class CoarsePlannerConfig:
         full_image: also require the tilted image's deep edge to lie over M_v (the paper checks the
             probe line only; a plane tilted by R_x leaves the sweep's slab at depth and would be scored
             on empty voxels).
+        slice_oversample: slice virtual images at this many pixels per network input pixel (each axis)
+            and repeat them up to the model's image size, when the network resizes its input (the
+            network area-averages anyway; 0 = always slice at the model's full image size).
     """
 
     xy_step_mm: float = 3.0
@@ -88,6 +91,7 @@ class CoarsePlannerConfig:
     batch_size: int = 256
     margin_mm: float = 0.0
     full_image: bool = True
+    slice_oversample: int = 2
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for impossible values."""
@@ -101,6 +105,8 @@ class CoarsePlannerConfig:
             raise ConfigError("planner batch_size must be at least 1")
         if self.margin_mm < 0:
             raise ConfigError("planner margin_mm must be >= 0")
+        if self.slice_oversample < 0:
+            raise ConfigError("planner slice_oversample must be >= 0")
 
 
 @dataclass
