@@ -93,7 +93,10 @@ def test_gpsr_learns_a_map_peaking_at_the_common_end():
     features = encode_cells(coords, world.size, "onehot")
     maps = train_ranking_rewards("gpsr", [demos, demos[::-1]], coords, features, seeds=[0, 1])
     assert maps.shape == (2, world.n_states)
-    assert np.all((maps >= 0) & (maps <= 1))
+    rewards = train_ranking_rewards("gpsr", [demos, demos[::-1]], coords, features, seeds=[0, 1],
+                                    map_scores=False)
+    assert np.all((rewards >= 0) & (rewards <= 1))
+    np.testing.assert_allclose(rewards, 1 / (1 + np.exp(-maps)), atol=1e-6)  # reward = sigmoid(score)
     assert maps[0].argmax() == end and maps[1].argmax() == end
     # Farther along each demonstration from the end means a lower reward.
     for demo in demos:

@@ -37,6 +37,8 @@ def register(subparsers) -> None:
     parser.add_argument("--goal-tolerance", type=float, default=0.0, metavar="F",
                         help="protocol: goal cells are within F (of the map's range) of its maximum "
                              "(default 0: the maximum itself; a sensitivity check, not the benchmark)")
+    parser.add_argument("--encoder", choices=("onehot", "coordinates"), default="onehot",
+                        help="cell encoder of the ranking learners (default onehot)")
     parser.add_argument("--ablation", action="store_true",
                         help="add two rows: each of the improvement's changes alone (pairing, score loss)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -52,6 +54,7 @@ def run_gridworld_command(args: argparse.Namespace) -> int:
 
     from sonographer.errors import SonographerError
     from sonographer.gridworld.benchmark import ABLATIONS, METHODS, BenchmarkConfig, format_table, run_benchmark
+    from sonographer.gridworld.learners import RankingConfig
     from sonographer.reporting import check_output_path, write_json_report
 
     torch.set_num_threads(1)
@@ -64,7 +67,8 @@ def run_gridworld_command(args: argparse.Namespace) -> int:
         raise SonographerError(f"--plot-target must be in [0, {args.repetitions - 1}]; got {args.plot_target}")
     methods = METHODS + (ABLATIONS if args.ablation else ())
     config = BenchmarkConfig(repetitions=args.repetitions, starts=args.starts, targets=tuple(args.targets),
-                             methods=methods, goal_tolerance=args.goal_tolerance)
+                             methods=methods, goal_tolerance=args.goal_tolerance,
+                             ranking=RankingConfig(encoder=args.encoder))
     start = time.perf_counter()
     cpu = time.process_time()
     result = run_benchmark(config, seed=args.seed, progress=not args.no_progress and sys.stderr.isatty())

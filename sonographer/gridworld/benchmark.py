@@ -259,10 +259,10 @@ def format_table(result: BenchmarkResult) -> str:
     """The success-rate table with the paper's figures beside ours, as plain text."""
     rates = result.success_rate
     kinds = list(result.kinds)
-    header = f"{'method':<26}" + "".join(f"{k + ' ours':>12}{k + ' paper':>13}" for k in kinds)
+    header = f"{'method':<28}" + "".join(f"{k + ' ours':>12}{k + ' paper':>13}" for k in kinds)
     lines = [header, "-" * len(header)]
     for method in result.config_methods:
-        row = f"{METHOD_LABELS[method]:<26}"
+        row = f"{METHOD_LABELS[method]:<28}"
         for k in kinds:
             paper = PAPER_SUCCESS_RATE.get(method, {}).get(k)
             row += f"{rates[method][k]:>11.1f}%" + (f"{paper:>12.1f}%" if paper is not None else f"{'-':>13}")

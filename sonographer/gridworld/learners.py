@@ -165,7 +165,7 @@ def cell_pair_weights(cells: np.ndarray, pairs: np.ndarray, labels: np.ndarray) 
 
 def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndarray]], coordinates: np.ndarray,
                           features: np.ndarray, config: RankingConfig = RankingConfig(),
-                          seeds: Sequence[int] | None = None) -> np.ndarray:
+                          seeds: Sequence[int] | None = None, map_scores: bool = True) -> np.ndarray:
     """Trains one :class:`RewardHead` per task with a ranking learner; returns reward maps (B, S).
 
     The B networks are independent (their own initialization, pairs and Adam state) but are trained
@@ -179,9 +179,11 @@ def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndar
         features: (S, F) encoded cells (:func:`encode_cells`): the network input.
         config: training settings.
         seeds: per task, the seed of its network's initialization (default 0, 1, ...).
+        map_scores: return the FCN's pre-sigmoid scores (unbounded, same order as the rewards, no
+            float32 saturation ties) instead of the rewards in [0, 1].
 
     Returns:
-        (B, S) float rewards in [0, 1] of every cell.
+        (B, S) float scores (or rewards) of every cell.
     """
     import copy
 
@@ -245,5 +247,5 @@ def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndar
         optimizer.step()
     query = torch.from_numpy(np.asarray(features, dtype=np.float32))
     with torch.no_grad():
-        maps = vmap(scores_of if on_scores else rewards_of, in_dims=(0, 0, None))(params, buffers, query)
+        maps = vmap(scores_of if map_scores else rewards_of, in_dims=(0, 0, None))(params, buffers, query)
     return maps.numpy().astype(float)
