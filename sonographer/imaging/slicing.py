@@ -8,7 +8,8 @@ exact paths:
   planner's (x, y, yaw) slices): trilinear interpolation factorises into bilinear interpolation of
   4 voxel columns per image column and linear interpolation along z per image row, a few hundred
   microseconds per 256 x 256 image;
-- **any other plane**: full trilinear interpolation with precomputed index arithmetic in numpy.
+- **any other plane**: full trilinear interpolation with precomputed index arithmetic in numpy, run
+  down the beam on the same z-contiguous copy.
 
 Pixels outside the volume's grid (or between its last voxel centres and the border) read
 ``fill_value``.
@@ -76,7 +77,7 @@ class VolumeSlicer:
                 out[n] = _slice_vertical(self.columns, self.origin, self.spacing, p0, ex, ez[2], x_c, z_r,
                                          fill_value)
             else:
-                out[n] = _slice_general(self.data, self.origin, self.spacing, p0, ex, ez, x_c, z_r, fill_value)
+                out[n] = _slice_general(self.columns, self.origin, self.spacing, p0, ex, ez, x_c, z_r, fill_value)
         if np.dtype(dtype) == np.uint8:
             result = np.clip(np.rint(out), 0, 255).astype(np.uint8)
         else:
@@ -107,7 +108,7 @@ def _axis_weights(u: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.nda
     """Lower index, upper weight and validity for fractional indices u along an axis of n voxels."""
     valid = (u >= 0.0) & (u <= n - 1)
     i0 = np.clip(np.floor(u), 0, n - 2).astype(np.intp)
-    w = (u - i0).astype(np.float32)
+    w = (u - i0.astype(u.dtype)).astype(np.float32)
     return i0, w, valid
 
 
@@ -134,14 +135,21 @@ def _slice_vertical(columns: np.ndarray, origin: np.ndarray, spacing: np.ndarray
     return img
 
 
-def _slice_general(vol: np.ndarray, origin: np.ndarray, spacing: np.ndarray, p0: np.ndarray, ex: np.ndarray,
+def _slice_general(columns: np.ndarray, origin: np.ndarray, spacing: np.ndarray, p0: np.ndarray, ex: np.ndarray,
                    ez: np.ndarray, x_c: np.ndarray, z_r: np.ndarray, fill: float) -> np.ndarray:
-    nz, ny, nx = vol.shape
-    flat = vol.reshape(-1)
+    """Any plane: full trilinear interpolation from z-contiguous data ``columns[j, i, k]``.
+
+    The work runs column by column of the image (down the beam), which walks the data nearly
+    sequentially for beams close to vertical.
+    """
+    ny, nx, nz = columns.shape
+    flat = columns.reshape(-1)
     a = (p0 - origin) / spacing                      # index of the face centre (x, y, z)
     bx = ex / spacing                                 # index step per metre along x_I
     bz = ez / spacing                                 # index step per metre along z_I
-    u = [(a[d] + z_r[:, None] * bz[d]) + x_c[None, :] * bx[d] for d in range(3)]
+    # Arrays are (cols, rows): consecutive elements go down the beam.
+    xf, zf = x_c.astype(np.float32), z_r.astype(np.float32)
+    u = [(np.float32(a[d]) + xf[:, None] * np.float32(bx[d])) + zf[None, :] * np.float32(bz[d]) for d in range(3)]
     valid = np.ones(u[0].shape, dtype=bool)
     lo, w = [], []
     for d, n in enumerate((nx, ny, nz)):
@@ -149,18 +157,18 @@ def _slice_general(vol: np.ndarray, origin: np.ndarray, spacing: np.ndarray, p0:
         lo.append(i0)
         w.append(wd)
         valid &= vd
-    base = (lo[2] * ny + lo[1]) * nx + lo[0]
-    sx, sy, sz = 1, nx, nx * ny
+    sz, sx, sy = 1, nz, nx * nz
+    base = (lo[1] * nx + lo[0]) * nz + lo[2]
     wx, wy, wz = w
     f32 = np.float32
-    c00 = flat[base].astype(f32) * (1 - wx) + flat[base + sx].astype(f32) * wx
-    c10 = flat[base + sy].astype(f32) * (1 - wx) + flat[base + sy + sx].astype(f32) * wx
-    c01 = flat[base + sz].astype(f32) * (1 - wx) + flat[base + sz + sx].astype(f32) * wx
-    c11 = flat[base + sz + sy].astype(f32) * (1 - wx) + flat[base + sz + sy + sx].astype(f32) * wx
-    img = (c00 * (1 - wy) + c10 * wy) * (1 - wz) + (c01 * (1 - wy) + c11 * wy) * wz
+    c00 = flat[base].astype(f32) * (1 - wz) + flat[base + sz].astype(f32) * wz
+    c10 = flat[base + sx].astype(f32) * (1 - wz) + flat[base + sx + sz].astype(f32) * wz
+    c01 = flat[base + sy].astype(f32) * (1 - wz) + flat[base + sy + sz].astype(f32) * wz
+    c11 = flat[base + sy + sx].astype(f32) * (1 - wz) + flat[base + sy + sx + sz].astype(f32) * wz
+    img = (c00 * (1 - wx) + c10 * wx) * (1 - wy) + (c01 * (1 - wx) + c11 * wx) * wy
     if not valid.all():
         img[~valid] = fill
-    return img
+    return img.T
 
 
 def probe_line_inside_mask(mask: ProjectionMask, X_RefI: np.ndarray, width_m: float = PROBE_WIDTH_M,
