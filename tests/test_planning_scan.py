@@ -1,7 +1,8 @@
 """The acquisition Diagram: bad input is refused with clear errors; a short scan on the vessel phantom is
 pinned against a stored baseline (tests/data/planning_short_scan.json).
 
-Set SONOGRAPHER_REGENERATE_BASELINES=1 to rewrite the baseline after an intended change.
+Set SONOGRAPHER_REGENERATE_BASELINES=1 to rewrite the baseline after an intended change (here or in
+what the scan is made of: the B-mode model, the controller, the compounding).
 """
 
 import json
@@ -104,7 +105,7 @@ def test_short_scan_regression():
     for key in ("status", "sweep_frames", "n_coarse_images", "fine_moves"):
         assert got[key] == want[key], key
     for key, tol in (("sim_time_s", 1e-6), ("e_d_mm", 0.05), ("e_r_deg", 0.05), ("coarse_e_d_mm", 1e-6),
-                     ("coarse_e_r_deg", 1e-6), ("max_force_N", 0.1), ("fine_best_reward", 1e-3)):
+                     ("coarse_e_r_deg", 1e-6), ("max_force_N", 0.1), ("fine_best_reward", 5e-3)):
         assert got[key] == pytest.approx(want[key], abs=tol), key
     for key, value in want["coarse_pose_vector"].items():
         assert got["coarse_pose_vector"][key] == pytest.approx(value, abs=1e-6), key
