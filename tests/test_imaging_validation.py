@@ -47,7 +47,27 @@ def test_our_side_of_the_cyst_comparison_matches_the_matched_preset():
     m = val.measure(env, *val.grid(config))
     assert abs(m["speckle_fwhm_axial_mm"] / (preset.axial_fwhm_m() * 1e3) - 1) < 0.25
     assert abs(m["speckle_fwhm_lateral_mm"] / (preset.lateral_fwhm_m() * 1e3) - 1) < 0.25
-    assert m["cyst_contrast_db"] < -40
+    # With the receive beam's sinc^2 side-lobe tails the cyst fills with clutter from the tissue
+    # around it; the expected level follows from the tail kernel (1/a)(a/(pi x))^2 beyond x = a.
+    x, z = val.grid(config)
+    a = preset.wavelength_m * preset.f_number
+    Z, X = np.meshgrid(z, x, indexing="ij")
+    r = np.hypot(X, Z - CYST_DEPTH_M)
+    inside = r < 0.7 * CYST_RADIUS_M
+    xs = np.linspace(-0.02, 0.02, 8001)
+    dx = xs[1] - xs[0]
+
+    def tail_from_tissue(x0, zz):
+        d = np.abs(xs - x0)
+        tissue = np.hypot(xs, zz - CYST_DEPTH_M) >= CYST_RADIUS_M
+        k = np.where(d >= a, (a / (np.pi * np.maximum(d, a))) ** 2 / a, 0.0)
+        return np.sum(k * tissue) * dx
+
+    total_tail = 2 / np.pi ** 2
+    expected_in = np.mean([tail_from_tissue(x0, zz) for x0, zz in zip(X[inside][::50], Z[inside][::50])])
+    expected_db = 10 * np.log10(expected_in / (1 + total_tail))
+    assert m["cyst_contrast_db"] == pytest.approx(expected_db, abs=2.5)
+    assert -25 < m["cyst_contrast_db"] < -10
     cmp = val.compare(m, {**m, "speckle_snr": m["speckle_snr"] * 1.5})
     assert cmp["speckle_snr"]["within_tolerance"] is False
     assert cmp["speckle_fwhm_axial_mm"]["within_tolerance"] is True

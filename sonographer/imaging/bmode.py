@@ -360,6 +360,8 @@ class BModeSimulator:
         loss_db, spec = self._losses_and_echoes(labels)
         field += spec
         self._blur(field)
+        if self.preset.sidelobe_power > 0:
+            field += self._sidelobe_clutter(field, P_r, P_c, ey)
         # Round-trip attenuation and transmission losses accumulate down each scan line; TGC undoes
         # the nominal attenuation.  gain2 is the squared amplitude gain.
         total_db = np.cumsum(loss_db, axis=0)
@@ -409,6 +411,29 @@ class BModeSimulator:
             sheet_f *= self._w_jr[j]
             out_f += sheet_f
         return out
+
+    def _sidelobe_clutter(self, field: np.ndarray, P_r: np.ndarray, P_c: np.ndarray,
+                          ey: np.ndarray) -> np.ndarray:
+        """Echoes received through the lateral side lobes: complex64 (rows, cols).
+
+        The local echo intensity |field|^2 is convolved along each row with the side-lobe tail
+        ``K(x) = (1 / a) (a / (pi x))^p`` for |x| >= a (a = lambda F#, the first null); the clutter is
+        an independent speckle (the phantom's field 3 mm away) with that intensity.  The tail of a
+        sinc^2 beam (p = 2) holds 2 / pi^2 = 20 % of the main lobe's energy.
+        """
+        from scipy.signal import fftconvolve
+
+        g, p = self.geometry, self.preset
+        a = p.wavelength_m * p.f_number
+        lag = np.arange(-(g.cols - 1), g.cols) * g.dx
+        kernel = np.zeros(lag.size)
+        far = np.abs(lag) >= a
+        kernel[far] = (a / (np.pi * np.abs(lag[far]))) ** p.sidelobe_power * g.dx / a
+        intensity = field.real ** 2 + field.imag ** 2
+        clutter2 = fftconvolve(intensity, kernel[None, :].astype(np.float32), mode="same", axes=1)
+        other = self._speckle(P_r + np.array([0.0031, 0.0027, 0.0]), P_c, ey)
+        other *= np.sqrt(np.maximum(clutter2, 0.0)).astype(np.float32)
+        return other
 
     def _losses_and_echoes(self, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per-pixel round-trip loss (dB, attenuation of the row plus transmission loss of an interface

@@ -51,6 +51,10 @@ class Preset:
         tgc_db_cm_mhz: time-gain compensation slope (compensates this one-way attenuation), dB/cm/MHz.
         reference_db: envelope level (dB re 1) shown black at gain 0; pixel value is
             ``255 / DR * (20 log10(envelope) + gain_db - reference_db)`` clipped to [0, 255].
+        sidelobe_power: lateral side-lobe tails of the PSF outside its main lobe, intensity
+            ``(a / (pi x))^p`` with ``a = lambda F#``: 0 none (default: a focused two-way beam's
+            tails, p = 4, are 50 dB down 3 mm away, below the display floor), 2 for a plane-wave
+            transmit (the one-way receive beam's sinc^2 tails; used to compare with pymust).
     """
 
     name: str
@@ -68,6 +72,7 @@ class Preset:
     elevation_rayleigh_m: float = 0.017
     tgc_db_cm_mhz: float = 0.5
     reference_db: float = 26.0
+    sidelobe_power: int = 0
 
     @property
     def wavelength_m(self) -> float:

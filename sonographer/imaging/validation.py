@@ -15,6 +15,9 @@ F-number; our model runs with a preset matched to that set-up:
   ``0.886 lambda F#``, so the matched preset uses ``F# = F#_rx`` and no widening with depth.  (A
   first run that matched the amplitude PSF instead, ``F# = 1.206 / 0.886 F#_rx``, gave a lateral
   speckle 24 % larger than pymust's: 0.476 vs 0.384 mm.)
+- the receive beam's sinc^2 side-lobe tails (``sidelobe_power = 2``) carry echoes from the tissue
+  around the cyst into it; without them the cyst of our Gaussian-PSF model falls to the noise floor
+  (-65.7 dB against pymust's -16.7 dB in the first runs).
 
 Compared on the envelope (before log compression): speckle SNR and axial/lateral speckle FWHM in
 the background, and cyst contrast ``20 log10(mean inside / mean outside)`` (dB).  pymust takes
@@ -65,7 +68,7 @@ def matched_preset(config: ValidationConfig, fc_hz: float = 7.6e6, one_way_bandw
     base = get_preset("vascular")
     return replace(base, name="pymust_L11-5v", center_frequency_hz=fc_hz,
                    fractional_bandwidth=one_way_bandwidth / np.sqrt(2.0),
-                   f_number=config.receive_f_number, lateral_rayleigh_m=1e3,
+                   f_number=config.receive_f_number, lateral_rayleigh_m=1e3, sidelobe_power=2,
                    focus_m=CYST_DEPTH_M, depth_m=config.z_max_m + 0.002)
 
 
