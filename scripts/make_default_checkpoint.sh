@@ -5,12 +5,13 @@
 #    cleaning has something to reject) unless DEMOS already holds them.
 # 2. Trains MI-GPSR on 6 clean demonstrations per phantom (5 for training, 1 for validation), as the paper.
 #
-# Usage: scripts/make_default_checkpoint.sh [DEMOS_DIR] [MODE]   (defaults: runs/demos kinematic)
+# Usage: scripts/make_default_checkpoint.sh [DEMOS_DIR] [MODE]   (defaults: runs/demos station)
 # MODE is "kinematic" (B-mode simulator along the commanded trajectory) or "station" (the simulated iiwa).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi
 DEMOS=${1:-runs/demos}
-MODE=${2:-kinematic}
+MODE=${2:-station}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 # The network and training settings of the shipped checkpoints (see docs/reward.md).
 TRAIN_FLAGS=(--method mi-gpsr --select 6 --validation 1 --steps 2000 --image-size 32 32 --channels 8 16 32
@@ -19,7 +20,7 @@ seed=0
 for anatomy in vessel heart kidney; do
   folder="$DEMOS/${anatomy}_seen"
   if ! ls "$folder"/*.igs.mha >/dev/null 2>&1; then
-    sonographer demos record --phantom "${anatomy}_seen" --count 10 --seed "$seed" --off-target 9 \
+    sonographer demos record --phantom "${anatomy}_seen" --count 10 --seed "$seed" --off-target 9 --rows 128 --cols 128 \
       --"$MODE" --out "$folder"
   fi
   sonographer train "${TRAIN_FLAGS[@]}" --demos "$folder" --out "models/checkpoints/mi_gpsr_${anatomy}.pt" \

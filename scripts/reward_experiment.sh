@@ -11,6 +11,7 @@
 #   (heart: seeds 1, 201, 101; kidney: seeds 2, 202, 102)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi
 DEMOS=${1:-runs/demos}
 OUT=${2:-runs/reward_experiment}
 METHODS=${METHODS:-"mi-gpsr gpsr ptr"}

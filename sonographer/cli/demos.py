@@ -27,14 +27,14 @@ def register(subparsers) -> None:
                      help="indices of demonstrations that end off target (a lapse cleaning should reject)")
     rec.add_argument("--preset", default="", help="B-mode preset (default: vascular for vessels, exvivo for organs)")
     rec.add_argument("--gain-db", type=float, default=None, help="override the preset's gain, dB (e.g. 48)")
-    rec.add_argument("--rows", type=int, default=256, help="image rows (default 256)")
-    rec.add_argument("--cols", type=int, default=256, help="image columns (default 256)")
+    rec.add_argument("--rows", type=int, default=128, help="image rows (default 128, the station's live images)")
+    rec.add_argument("--cols", type=int, default=128, help="image columns (default 128)")
     mode = rec.add_mutually_exclusive_group()
-    mode.add_argument("--kinematic", dest="mode", action="store_const", const="kinematic",
-                      help="render along the commanded trajectory without the robot (default)")
     mode.add_argument("--station", dest="mode", action="store_const", const="station",
-                      help="drive the simulated iiwa station with the live image synthesizer")
-    rec.set_defaults(mode="kinematic")
+                      help="drive the simulated iiwa station with the live image synthesizer (default)")
+    mode.add_argument("--kinematic", dest="mode", action="store_const", const="kinematic",
+                      help="interim mode without the robot: render along the commanded trajectory")
+    rec.set_defaults(mode="station")
     rec.add_argument("--scenario", default="default", help="station mode: scenario name or YAML (default: default)")
     rec.add_argument("--report", default=None, help="write the JSON report here")
     rec.set_defaults(func=run_record)
@@ -56,12 +56,7 @@ def run_record(args) -> int:
     config = RecordConfig(phantom=args.phantom, count=args.count, seed=args.seed, off_target=tuple(args.off_target),
                           preset=args.preset, gain_db=args.gain_db, rows=args.rows, cols=args.cols, mode=args.mode,
                           scenario=args.scenario)
-    recorder = None
-    if config.mode == "station":
-        from sonographer.demos.station_recording import record_in_station
-
-        recorder = record_in_station
-    paths = record_demonstrations(config, args.out, station_recorder=recorder)
+    paths = record_demonstrations(config, args.out)
     for path in paths:
         print(path)
     if args.report:

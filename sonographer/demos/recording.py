@@ -6,7 +6,7 @@ Two modes:
   iiwa 7, hybrid force/impedance controller, live ``UsImageSynthesizer``); every 20 ms (50 Hz) the
   recorder keeps the B-mode image, the measured probe pose ``X_WI``, the time and the measured contact
   force.  Poses are in W.
-- ``"kinematic"``: the documented interim mode without the robot: the B-mode simulator renders the image
+- ``"kinematic"``: the interim mode without the robot (kept for speed and for tests): the B-mode simulator renders the image
   at each commanded pose (the probe lowered so that its whole face touches the surface, plus
   ``press_depth_m``), the contact force is the commanded one.  Poses are in the phantom frame Ph.
 
@@ -53,9 +53,9 @@ class RecordConfig:
     off_target: tuple[int, ...] = ()
     preset: str = ""
     gain_db: float | None = None
-    rows: int = 256
-    cols: int = 256
-    mode: str = "kinematic"
+    rows: int = 128
+    cols: int = 128
+    mode: str = "station"
     press_depth_m: float = 0.001
     scenario: str = "default"
     expert: ExpertConfig = field(default_factory=ExpertConfig)
@@ -98,8 +98,7 @@ def record_demonstrations(config: RecordConfig, out_dir: str | Path, show_progre
     """Records ``config.count`` demonstrations into ``out_dir``; returns the written files.
 
     ``station_recorder(config, plan, index) -> (frames, X_WI, forces, timestamps)`` records one plan in
-    the station (see :func:`sonographer.demos.station_recording.record_in_station`); it is required for
-    ``mode="station"``.
+    the station (default: :func:`sonographer.demos.station_recording.record_in_station`).
     """
     from tqdm import tqdm
 
@@ -118,7 +117,9 @@ def record_demonstrations(config: RecordConfig, out_dir: str | Path, show_progre
     X_PhT = phantom.target_pose_Ph()
     simulator = BModeSimulator(phantom, preset, geometry=geometry, seed=0) if config.mode == "kinematic" else None
     if config.mode == "station" and station_recorder is None:
-        raise SonographerError("station mode needs a station recorder")
+        from sonographer.demos.station_recording import record_in_station
+
+        station_recorder = record_in_station
     written: list[Path] = []
     listing = []
     for k in tqdm(range(config.count), desc=f"record {config.phantom}", disable=not show_progress, unit="demo"):

@@ -65,11 +65,12 @@ def record_in_station(config, plan: ExpertPlan, index: int):
 
     t_contact = (HOVER_M - STANDOFF_M) / APPROACH_SPEED_M_S
     t0 = t_contact + SETTLE_S
-    times = [0.0, t_contact, *(t0 + plan.timestamps_s)]
-    poses = [lifted(X_WI[0], HOVER_M), lifted(X_WI[0], STANDOFF_M), *X_WI]
-    forces = [0.0, float(plan.contact_force_N[0]), *plan.contact_force_N]
-    phases = ["approach", "press", *(["slide"] * len(X_WI))]
-    phases[-1] = "hold"
+    t_end = t0 + float(plan.timestamps_s[-1])
+    # A last knot shortly after the plan's end keeps the final pose and force commanded at t_end.
+    times = [0.0, t_contact, *(t0 + plan.timestamps_s), t_end + 0.5]
+    poses = [lifted(X_WI[0], HOVER_M), lifted(X_WI[0], STANDOFF_M), *X_WI, X_WI[-1]]
+    forces = [0.0, float(plan.contact_force_N[0]), *plan.contact_force_N, float(plan.contact_force_N[-1])]
+    phases = ["approach", "press", *(["slide"] * len(X_WI)), "hold"]
     command = builder.AddNamedSystem("command", ProbeCommandSource(ProbeCommandPlan(times, poses, forces, phases)))
     preset = get_preset(scenario.imaging.preset)
     geometry = preset.geometry(scenario.imaging.rows, scenario.imaging.cols)
@@ -88,12 +89,12 @@ def record_in_station(config, plan: ExpertPlan, index: int):
     q0 = SolveProbeIK(handles.control_plant, poses[0], what=f"demonstration {index} start pose")
     SetStationInitialConfiguration(station, station.GetMyMutableContextFromRoot(context), q0)
     simulator.Initialize()
-    simulator.AdvanceTo(times[-1] + 1e-6)
+    simulator.AdvanceTo(t_end + 1e-6)
     stopped = station.GetOutputPort("safety_stopped").Eval(station.GetMyContextFromRoot(context))[0]
     if stopped > 0.5:
         raise SonographerError(f"demonstration {index}: the station's safety stop latched during the recording")
     seq = recorder.sequence(context)
-    keep = np.flatnonzero(seq.timestamps_s >= t0 - 1e-9)
+    keep = np.flatnonzero((seq.timestamps_s >= t0 - 1e-9) & (seq.timestamps_s <= t_end + 1e-9))
     if len(keep) < 2:
         raise SonographerError(f"demonstration {index}: the probe lost contact; no frames were recorded")
     return (seq.frames[keep], seq.X_RefProbe[keep], seq.contact_force_N[keep], seq.timestamps_s[keep] - t0)
