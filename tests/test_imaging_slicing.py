@@ -91,3 +91,15 @@ def test_probe_line_inside_mask():
     assert probe_line_inside_mask(M, np.stack([inside, across, edge])).tolist() == [True, False, False]
     short = probe_line_inside_mask(M, across, width_m=0.020)
     assert short is True and PROBE_WIDTH_M > 0.020
+
+
+def test_slice_volume_keeps_its_column_copy_and_sees_edits():
+    data = np.random.default_rng(2).integers(0, 256, (40, 50, 60), dtype=np.uint8)
+    vol = Volume(data, origin_m=np.array([-0.03, -0.025, -0.04]), spacing_m=np.full(3, 1e-3))
+    g = ImageGeometry(width_m=0.03, depth_m=0.035, rows=35, cols=30)
+    X = probe_pose_from_vector(0.0, 0.0, 0.0, 0.0, 0.0, 0.5)
+    first = slice_volume(vol, X, g)
+    slicer = vol._sonographer_slicer[1]
+    assert np.array_equal(slice_volume(vol, X, g), first) and vol._sonographer_slicer[1] is slicer
+    vol.data[:, :, :] = 7
+    assert np.all(slice_volume(vol, X, g) == 7.0) and vol._sonographer_slicer[1] is not slicer

@@ -97,11 +97,35 @@ def slice_volume(volume: Volume, X_RefI: np.ndarray, geometry: ImageGeometry,
         dtype: output dtype (float32, or uint8 for B-mode volumes: rounded and clipped to 0..255).
 
     Returns:
-        (rows, cols) for one pose, (N, rows, cols) for a batch.  For many batches on one volume build a
-        :class:`VolumeSlicer` once (this function builds one per call).
+        (rows, cols) for one pose, (N, rows, cols) for a batch.  The z-contiguous copy of the data
+        (:class:`VolumeSlicer`) is built on the first call and kept on the volume object; it is rebuilt
+        when the data array, origin or spacing change (in-place edits are caught by a sparse voxel
+        checksum; build a new Volume after editing its data to be sure).
     """
     _check_poses(X_RefI)
-    return VolumeSlicer(volume).slice(X_RefI, geometry, fill_value, dtype)
+    return _cached_slicer(volume).slice(X_RefI, geometry, fill_value, dtype)
+
+
+def _fingerprint(data: np.ndarray) -> tuple:
+    """Identity of a data array plus a sparse sample of its voxels (catches most in-place edits)."""
+    sample = data[::7, ::7, ::7]
+    return (id(data), data.shape, data.dtype.str, data.__array_interface__["data"][0],
+            float(np.sum(sample, dtype=np.float64)), float(np.sum(sample[::2], dtype=np.float64)))
+
+
+def _cached_slicer(volume: Volume) -> VolumeSlicer:
+    """The VolumeSlicer kept on ``volume`` (rebuilt when its data, origin or spacing change)."""
+    key = (_fingerprint(np.asarray(volume.data)), tuple(np.asarray(volume.origin_m, dtype=float).ravel()),
+           tuple(np.asarray(volume.spacing_m, dtype=float).ravel()))
+    cached = getattr(volume, "_sonographer_slicer", None)
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    slicer = VolumeSlicer(volume)
+    try:
+        object.__setattr__(volume, "_sonographer_slicer", (key, slicer))
+    except (AttributeError, TypeError):  # a volume type that takes no attributes: no caching
+        pass
+    return slicer
 
 
 def _axis_weights(u: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
