@@ -144,3 +144,33 @@ def test_coarse_planner_system_reports_volume_without_valid_slice():
         sim.AdvanceTo(0.02)
     volume, result, _, error = planner.result(sim.get_context())
     assert result is None and "no virtual probe line" in error
+
+
+def test_visualizer_draws_path_candidates_and_plane():
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from sonographer.planning.coarse import make_pose_grid, plan_coarse
+    from sonographer.systems.acquisition_visualizer import AcquisitionVisualizer, reward_colors
+    from sonographer.tracked.volume import ProjectionMask
+
+    path = plan_scan_path([0.6, -0.03, 0.06], [0.5, -0.03, 0.06], [0.5, 0.03, 0.06])
+    mask = ProjectionMask(mask=np.ones((61, 101), bool), origin_m=np.array([0.5, -0.03]),
+                          spacing_m=np.array([0.001, 0.001]))
+    config = CoarsePlannerConfig(xy_step_mm=10.0, rz_step_deg=45.0, rx_min_deg=0.0, rx_max_deg=0.0)
+    grid = make_pose_grid(mask, config, surface_z_m=0.06)
+    result = plan_coarse(grid, lambda X: -np.abs(X[:, 1, 3]), config)
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    builder = DiagramBuilder()
+    vis = builder.AddSystem(AcquisitionVisualizer(meshcat, path, ImageGeometry(), publish_period_s=0.1))
+    ready = builder.AddSystem(ConstantVectorSource([1.0]))
+    res = builder.AddSystem(ConstantValueSource(AbstractValue.Make(result)))
+    builder.Connect(ready.get_output_port(), vis.GetInputPort("coarse_ready"))
+    builder.Connect(res.get_output_port(), vis.GetInputPort("coarse_result"))
+    sim = Simulator(builder.Build())
+    sim.AdvanceTo(0.15)
+    for name in ("sweep_path", "candidates", "chosen_plane"):
+        assert meshcat.HasPath(f"/acquisition/{name}"), name
+    # Colours run from blue (worst) to yellow (best).
+    c = reward_colors(np.array([0.0, 0.5, 1.0]))
+    np.testing.assert_allclose(c[:, 0], [0.15, 0.2, 0.8])
+    np.testing.assert_allclose(c[:, 2], [1.0, 0.9, 0.1])
