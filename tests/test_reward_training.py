@@ -1,6 +1,5 @@
 """Training PTR, GPSR, MI-GPSR on small synthetic demonstrations: learning, seeding, resuming."""
 
-import numpy as np
 import pytest
 import torch
 
@@ -25,6 +24,7 @@ def _config(method, steps=200, **kw):
                        pretrain_steps=150, **kw)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["mi-gpsr", "gpsr", "ptr"])
 def test_learns_a_reward_that_ranks_unseen_demonstrations(method, demos, tmp_path):
     result = train_reward(demos[:5], demos[5:6], tmp_path / "m.pt", NET, _config(method), show_progress=False)
@@ -37,6 +37,7 @@ def test_learns_a_reward_that_ranks_unseen_demonstrations(method, demos, tmp_pat
     assert [h["step"] for h in result.history] == [100, 200]
 
 
+@pytest.mark.slow
 def test_equal_seeds_equal_weights_and_resume_equals_uninterrupted(demos, tmp_path):
     config = _config("mi-gpsr", steps=60)
     a = train_reward(demos[:3], [], tmp_path / "a.pt", NET, config, show_progress=False)
@@ -57,4 +58,3 @@ def test_resuming_with_another_architecture_is_refused(demos, tmp_path):
     other = NetworkConfig(image_size=(32, 32), channels=(8, 16, 16), latent_dim=8, reward_hidden=(16,))
     with pytest.raises(SonographerError, match="architecture"):
         train_reward(demos[:3], [], tmp_path / "m.pt", other, config, show_progress=False)
-    assert np.isfinite(1.0)

@@ -1,0 +1,29 @@
+"""The shipped default checkpoints: they load, are small, score fast and prefer the standard plane."""
+
+import numpy as np
+import pytest
+
+from sonographer.demos.expert import offset_pose
+from sonographer.models.scoring import DEFAULT_CHECKPOINTS, RewardScorer, default_checkpoint
+
+
+@pytest.mark.parametrize("anatomy", sorted(DEFAULT_CHECKPOINTS))
+def test_default_checkpoint_prefers_the_standard_plane(anatomy):
+    from sonographer.demos.recording import DEFAULT_PRESET, lowered_to_contact
+    from sonographer.imaging.bmode import BModeSimulator
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.imaging.presets import get_preset
+
+    path = default_checkpoint(anatomy)
+    assert path.stat().st_size < 5e6
+    scorer = RewardScorer.from_checkpoint(path)
+    assert scorer.method == "mi-gpsr" and scorer.image_shape == (128, 128)
+    phantom = get_phantom(f"{anatomy}_seen")
+    preset = get_preset(DEFAULT_PRESET[phantom.kind])
+    sim = BModeSimulator(phantom, preset, geometry=preset.geometry(128, 128), seed=0)
+    X_PhT = phantom.target_pose_Ph()
+    offsets = [(0, 0, 0, 0, 0), (0, 0.010, 0, 0, 0), (0, 0.006, 0, 0, np.deg2rad(40)), (0, 0, 0, 0, np.deg2rad(60))]
+    images = np.stack([sim.image(lowered_to_contact(offset_pose(X_PhT, np.array(o)), 0.001), 5.0) for o in offsets])
+    r = scorer.score(images)
+    assert np.all((r >= 0) & (r <= 1))
+    assert r[0] > 0.7 and r[0] > r[1:].max() + 0.2, r
