@@ -91,7 +91,15 @@ def test_reward_system_matches_scorer(ckpt_path):
     system.get_input_port(0).FixValue(context, np.zeros((8, 8), np.uint8))
     with pytest.raises(DataError):
         system.get_output_port(0).Eval(context)
-    assert DiagramBuilder  # the system is a regular LeafSystem usable in diagrams
+    # It works inside a diagram too.
+    builder = DiagramBuilder()
+    builder.AddSystem(system)
+    builder.ExportInput(system.get_input_port(0), "bmode_image")
+    builder.ExportOutput(system.get_output_port(0), "reward")
+    diagram = builder.Build()
+    root = diagram.CreateDefaultContext()
+    diagram.get_input_port(0).FixValue(root, image)
+    assert diagram.get_output_port(0).Eval(root)[0] == pytest.approx(value)
 
 
 def _write(tmp_path, demo, name="d.igs.mha"):
@@ -110,8 +118,9 @@ def test_demonstration_files_load_and_bad_demonstrations_are_named(tmp_path):
     np.testing.assert_array_equal(loaded.frames, demo.frames)
     np.testing.assert_allclose(loaded.X_RefI, demo.X_RefI, atol=1e-9)
     assert loaded.phantom == "synthetic"
+    (tmp_path / "empty").mkdir()
     with pytest.raises(DataError, match="no sequence files"):
-        load_demonstrations([tmp_path / "empty"] if (tmp_path / "empty").mkdir() is None else [])
+        load_demonstrations([tmp_path / "empty"])
     with pytest.raises(DataError, match="no such"):
         load_demonstrations([tmp_path / "missing"])
     with pytest.raises(DataError, match="frames but"):

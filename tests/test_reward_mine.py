@@ -23,17 +23,30 @@ def test_statistics_network_output_is_linear():
 
 def test_moving_average_and_corrected_gradient():
     torch.manual_seed(0)
-    mine = Mine(1, 1, hidden=(4,), ma_rate=0.5)
+    mine = Mine(1, 1, hidden=(4,), ma_rate=0.25)
     x, y = torch.randn(64, 1), torch.randn(64, 1)
-    loss, _ = mine.training_loss(x, y)
+    loss, _ = mine.training_loss(x, y, torch.Generator().manual_seed(1))
     first = mine.ma_et.item()
-    assert math.isfinite(first)
+    with torch.no_grad():
+        perm = torch.randperm(64, generator=torch.Generator().manual_seed(1))
+        expected_first = torch.exp(mine.statistics(x, y[perm])).mean().item()
+    assert first == pytest.approx(expected_first, rel=1e-5)
     loss.backward()
     # The surrogate's gradient w.r.t. the output bias: -(1 - mean(e^T_m) / ma) = 0 on the first step
     # (ma is initialized with the batch mean), since dT/db = 1 for every sample.
     assert mine.statistics.net[-1].bias.grad.item() == pytest.approx(0.0, abs=1e-6)
-    mine.training_loss(x, y)
-    assert mine.ma_et.item() != first or True  # second update blends in (rate 0.5)
+    # The second batch blends in at rate 0.25.
+    x2, y2 = torch.randn(64, 1) * 2, torch.randn(64, 1)
+    with torch.no_grad():
+        perm = torch.randperm(64, generator=torch.Generator().manual_seed(2))
+        batch_mean = torch.exp(mine.statistics(x2, y2[perm])).mean().item()
+    mine.zero_grad()
+    loss, _ = mine.training_loss(x2, y2, torch.Generator().manual_seed(2))
+    assert mine.ma_et.item() == pytest.approx(0.75 * first + 0.25 * batch_mean, rel=1e-5)
+    loss.backward()
+    # Now the bias gradient is -(1 - batch_mean / ma): the moving average, not the batch, normalizes it.
+    ma = mine.ma_et.item()
+    assert mine.statistics.net[-1].bias.grad.item() == pytest.approx(-(1 - batch_mean / ma), rel=1e-4, abs=1e-6)
 
 
 def test_closed_form_gaussian_mi():
