@@ -58,7 +58,10 @@ def validate_press_options(o: PressOptions, phantom_box_m: np.ndarray) -> None:
               ("slide-mm", o.slide_mm, o.slide_mm >= 0, "must be >= 0 mm"),
               ("slide-speed", o.slide_speed_mm_s, 0 < o.slide_speed_mm_s <= 100, "must be in (0, 100] mm/s"),
               ("depth-mm", o.depth_mm, 0 <= o.depth_mm <= 50, "must be in [0, 50] mm"),
-              ("hover-mm", o.hover_mm, 5 <= o.hover_mm <= 300, "must be in [5, 300] mm")]
+              ("hover-mm", o.hover_mm, 5 <= o.hover_mm <= 300, "must be in [5, 300] mm"),
+              ("probe-yaw-deg", o.probe_yaw_deg, True, "must be finite"),
+              ("x-mm", o.x_mm, True, "must be finite"),
+              ("y-mm", o.y_mm, True, "must be finite")]
     for name, value, ok, why in checks:
         if not (np.isfinite(value) and ok):
             raise SonographerError(f"--{name} {value:g} {why}")

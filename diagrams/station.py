@@ -167,14 +167,10 @@ def MakeAcquisitionStation(scenario: Scenario, meshcat=None, *, return_handles: 
 
 def _add_imaging(builder: DiagramBuilder, scenario: Scenario, phantom, X_WPh: np.ndarray, sensor,
                  meshcat=None) -> None:
-    """Adds the B-mode synthesizer (imaging engineer's systems/us_image_synthesizer.py) when present."""
-    try:
-        from sonographer.systems.us_image_synthesizer import UsImageSynthesizer
-        from sonographer.imaging.presets import get_preset
-    except ImportError as error:
-        raise SonographerError(f"imaging.enabled is true but the image synthesizer is unavailable ({error}); "
-                               "set imaging.enabled: false") from None
+    """Adds the B-mode synthesizer (systems/us_image_synthesizer.py) fed by the probe sensor."""
     from sonographer.geometry import ImageGeometry
+    from sonographer.imaging.presets import get_preset
+    from sonographer.systems.us_image_synthesizer import UsImageSynthesizer
 
     im = scenario.imaging
     preset = get_preset(im.preset, im.gain_db if im.gain_db > 0 else None)

@@ -8,7 +8,7 @@ every command.  Units: SI, except fields named ``*_mm`` / ``*_deg`` at the edges
 Example (``sonographer/scenarios/default.yaml``)::
 
     plant: {time_step: 0.002}
-    phantom: {name: vessel, x_mm: 550, y_mm: 0, yaw_deg: 0}
+    phantom: {name: vessel_seen, x_mm: 550, y_mm: 0, yaw_deg: 0}
     controller: {translational_stiffness: 1000, rotational_stiffness: 20}
 """
 
@@ -195,7 +195,8 @@ def resolve_scenario_path(name_or_path: str | Path | None) -> Path:
     candidate = Path(name_or_path)
     if candidate.suffix in (".yaml", ".yml") or candidate.exists():
         if not candidate.is_file():
-            raise ConfigError(f"scenario file {candidate} not found")
+            raise ConfigError(f"scenario file {candidate} not found" if not candidate.exists()
+                              else f"scenario {candidate} is not a file; give a .yaml file")
         return candidate
     builtin = Path(str(resources.files("sonographer.scenarios"))) / f"{name_or_path}.yaml"
     if not builtin.is_file():
@@ -256,10 +257,18 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> Scenario:
         raise bad("controller.inertia_refresh_steps", f"= {c.inertia_refresh_steps} must be in [1, 50]")
     if im.rows < 8 or im.cols < 8:
         raise bad("imaging.rows/cols", "must be at least 8 pixels")
-    if im.period_s <= 0:
-        raise bad("imaging.period_s", "must be positive")
-    if v.publish_period_s <= 0:
-        raise bad("visualization.publish_period_s", "must be positive")
+    if scenario.random_seed < 0 or im.seed < 0:
+        raise bad("random_seed / imaging.seed", "must be >= 0")
+    if not math.isfinite(scenario.probe_mount.yaw_deg):
+        raise bad("probe_mount.yaw_deg", "must be finite")
+    if not (math.isfinite(im.period_s) and im.period_s > 0):
+        raise bad("imaging.period_s", f"= {im.period_s} must be a positive number")
+    if not math.isfinite(im.gain_db):
+        raise bad("imaging.gain_db", "must be finite (0 keeps the preset's gain)")
+    for key in ("publish_period_s", "force_arrow_scale_m_per_n"):
+        value = getattr(v, key)
+        if not (math.isfinite(value) and value > 0):
+            raise bad(f"visualization.{key}", f"= {value} must be a positive number")
     for section in (scenario.scan, scenario.planner, scenario.fine_search):
         try:
             section.validate()

@@ -59,6 +59,24 @@ def test_unknown_phantom_is_a_one_line_error(capsys, tmp_path):
     _one_line_error(capsys, ["press", "--scenario", str(bad)], "liver")
 
 
+@pytest.mark.parametrize("text, key", [
+    ("probe_mount: {yaw_deg: .nan}\n", "probe_mount.yaw_deg"),
+    ("imaging: {period_s: .nan}\n", "imaging.period_s"),
+    ("visualization: {publish_period_s: .nan}\n", "visualization.publish_period_s"),
+    ("visualization: {force_arrow_scale_m_per_n: 0}\n", "visualization.force_arrow_scale_m_per_n"),
+    ("imaging: {seed: -1}\n", "imaging.seed"),
+])
+def test_non_finite_or_zero_scenario_values_are_one_line_errors(capsys, tmp_path, text, key):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    _one_line_error(capsys, ["press", "--scenario", str(bad)], key)
+
+
+@pytest.mark.parametrize("flag", ["--probe-yaw-deg", "--x-mm", "--y-mm"])
+def test_nan_press_point_or_yaw_is_a_one_line_error(capsys, flag):
+    _one_line_error(capsys, ["press", flag, "nan"], flag, "finite")
+
+
 def test_press_point_off_the_phantom_is_a_one_line_error(capsys):
     _one_line_error(capsys, ["press", "--slide-mm", "200"], "leaves the phantom")
 

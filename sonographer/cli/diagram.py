@@ -36,6 +36,8 @@ def run_diagram_command(args) -> int:
         raise SonographerError(f"--depth {args.depth} must be >= 0")
     scenario_path = resolve_scenario_path(args.scenario)
     check_output_path(out, [scenario_path])
+    if args.report:
+        check_output_path(args.report, [scenario_path, out])
     scenario = load_scenario(scenario_path)
 
     from pydrake.systems.framework import DiagramBuilder
