@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sonographer.gridworld.maxent import (MaxEntConfig, expected_visitation_counts, local_action_probabilities,
-                                          maxent_irl, visitation_counts)
+                                          maxent_irl, maxent_objective, visitation_counts)
 from sonographer.gridworld.world import GridWorld
 
 WORLD = GridWorld(size=3)
@@ -79,10 +79,42 @@ def test_maxent_rewards_the_cells_the_demonstrations_visit():
     # come to match the demonstrations' (the gradient vanishes), which needs the end cell 2 to carry the
     # largest reward; the forced start cell 0 is penalized (paths that linger there are unlikely).
     demos = [[np.array([0, 1, 2])] * 3]
-    theta = maxent_irl(demos, NEXT, MaxEntConfig(iterations=300, learning_rate=0.5))
+    theta = maxent_irl(demos, NEXT, MaxEntConfig(iterations=200))
     assert theta[0].argmax() == 2
     assert theta[0, 0] < theta[0, 1] < theta[0, 2]
     mu = expected_visitation_counts(theta, NEXT, np.array([0, 0, 0]), np.array([2, 2, 2]), np.zeros(3, int))
     empirical = visitation_counts(demos[0], 9).sum(axis=0)
     assert np.abs(mu[0] - empirical).max() < 0.2
     assert theta.mean() == pytest.approx(0.0, abs=1e-12)
+
+
+def test_objective_is_minus_the_log_likelihood_and_its_gradient_is_exact():
+    rng = np.random.default_rng(2)
+    demos = [np.array([0, 1, 4, 5]), np.array([8, 5]), np.array([3, 4, 4])]
+    owners = np.array([0, 0, 1])
+    theta = rng.normal(size=(2, 9))
+    value, gradient = maxent_objective(theta, NEXT, demos, owners, l2=0.1)
+    # By definition: P(demo) = exp(sum of r over its cells) / sum over all 4^T action sequences.
+    expected = 0.0
+    for b, group in ((0, demos[:2]), (1, demos[2:])):
+        for demo in group:
+            horizon = len(demo) - 1
+            log_z = math.log(sum(math.exp(sum(theta[b][c] for c in _path(demo[0], actions)))
+                                 for actions in itertools.product(range(4), repeat=horizon)))
+            expected -= (theta[b][demo].sum() - log_z) / len(group)
+        expected += 0.05 * (theta[b] ** 2).sum()
+    assert value == pytest.approx(expected, rel=1e-10)
+    step = 1e-6
+    for b, s in [(0, 0), (0, 5), (1, 4), (1, 8)]:
+        shifted = theta.copy()
+        shifted[b, s] += step
+        numeric = (maxent_objective(shifted, NEXT, demos, owners, l2=0.1)[0] - value) / step
+        assert gradient[b, s] == pytest.approx(numeric, abs=1e-4)
+
+
+def _path(start, actions):
+    s, path = start, [start]
+    for a in actions:
+        s = NEXT[s, a]
+        path.append(s)
+    return path

@@ -28,7 +28,7 @@ def plot_reward_maps(result: BenchmarkResult, path: str | os.PathLike, repetitio
     methods = result.config_methods
     kinds = list(result.kinds)
     size = result.config.size
-    fig, axes = plt.subplots(len(kinds), len(methods), figsize=(2.6 * len(methods), 3.0 * len(kinds)),
+    fig, axes = plt.subplots(len(kinds), len(methods), figsize=(2.6 * len(methods), 3.3 * len(kinds)),
                              squeeze=False)
     for i, kind in enumerate(kinds):
         res = result.kinds[kind]
