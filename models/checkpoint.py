@@ -10,6 +10,7 @@ code)::
     train: TrainConfig as a dict              distance: GlobalDistance as a dict (or None)
     model_state: weights used for scoring (the best validation weights)
     info: {demonstrations, phantoms, history, validation, seconds, ...}
+    calibration: optional {"low", "high", ...}: raw rewards mapped to 0 and 1 (``sonographer reward calibrate``)
     training_state: optional, only while training runs (current weights, optimizers, step, RNG states),
                     so that an interrupted ``sonographer train`` resumes; dropped from the final file.
 
@@ -49,6 +50,7 @@ class Checkpoint:
     distance: dict | None = None
     info: dict[str, Any] = field(default_factory=dict)
     training_state: dict[str, Any] | None = None
+    calibration: dict | None = None
     sonographer_version: str = __version__
     path: Path | None = None
 
@@ -89,6 +91,8 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: Checkpoint) -> Path:
     }
     if checkpoint.training_state is not None:
         payload["training_state"] = checkpoint.training_state
+    if checkpoint.calibration is not None:
+        payload["calibration"] = dict(checkpoint.calibration)
     buffer = io.BytesIO()
     torch.save(payload, buffer)
     return atomic_write_bytes(path, buffer.getvalue())
@@ -120,7 +124,7 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
     checkpoint = Checkpoint(method=method, network=network, image_shape=image_shape,
                             model_state=payload["model_state"], train=payload.get("train", {}),
                             distance=payload.get("distance"), info=payload.get("info", {}),
-                            training_state=payload.get("training_state"),
+                            training_state=payload.get("training_state"), calibration=payload.get("calibration"),
                             sonographer_version=str(payload.get("sonographer_version", "")), path=path)
     # Check the weights against the architecture now, so that a mismatch fails at load time.
     checkpoint.build_model()

@@ -7,6 +7,13 @@
     rewards = scorer.score(images)   # uint8 (N, rows, cols) -> float64 (N,) in [0, 1]
 
 Scoring runs without gradients in batches of ``batch_size`` on the GPU when one is present.
+
+Calibration: a checkpoint may carry a calibration (``sonographer reward calibrate``) fitted on its
+training demonstrations: the network's raw reward ``r`` is mapped to ``clip((r - low) / (high - low), 0, 1)``
+where ``high`` is the median raw reward of the frames nearest the demonstrations' end poses and ``low`` that
+of the farthest.  The map is monotonic, so rankings (Spearman, the planners' argmax) do not change; it
+puts "as good as the experts' final frames" at 1.  ``score`` applies it when present (``calibrated=False``
+or :meth:`RewardScorer.raw_score` give the network's output).
 """
 
 from __future__ import annotations
@@ -47,22 +54,33 @@ class RewardScorer:
         method: "ptr", "gpsr" or "mi-gpsr".
     """
 
-    def __init__(self, checkpoint: Checkpoint, device: str | torch.device | None = None, batch_size: int = 256):
+    def __init__(self, checkpoint: Checkpoint, device: str | torch.device | None = None, batch_size: int = 256,
+                 calibrated: bool = True):
         self.checkpoint = checkpoint
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.model = checkpoint.build_model(self.device)
         self.batch_size = int(batch_size)
         self.image_shape: tuple[int, int] = tuple(checkpoint.image_shape)
         self.method = checkpoint.method
+        self.calibration = checkpoint.calibration if calibrated else None
 
     @classmethod
-    def from_checkpoint(cls, path: str | os.PathLike, device: str | None = None, batch_size: int = 256
-                        ) -> "RewardScorer":
+    def from_checkpoint(cls, path: str | os.PathLike, device: str | None = None, batch_size: int = 256,
+                        calibrated: bool = True) -> "RewardScorer":
         """Loads the checkpoint at ``path`` (DataError when missing, corrupt or mismatched)."""
-        return cls(load_checkpoint(path), device, batch_size)
+        return cls(load_checkpoint(path), device, batch_size, calibrated)
 
     def score(self, images: np.ndarray) -> np.ndarray:
-        """Rewards in [0, 1] of uint8 images (N, rows, cols) (or one image (rows, cols)): float64 (N,)."""
+        """Rewards in [0, 1] of uint8 images (N, rows, cols) (or one image (rows, cols)): float64 (N,).
+
+        Calibrated when the checkpoint has a calibration (see the module docstring)."""
+        raw = self.raw_score(images)
+        if self.calibration is None:
+            return raw
+        return apply_calibration(raw, self.calibration)
+
+    def raw_score(self, images: np.ndarray) -> np.ndarray:
+        """The network's own rewards in [0, 1], float64 (N,) (no calibration)."""
         images = np.asarray(images)
         if images.ndim == 2:
             images = images[None]
@@ -79,3 +97,29 @@ class RewardScorer:
 
     def __call__(self, images: np.ndarray) -> np.ndarray:
         return self.score(images)
+
+
+def apply_calibration(raw: np.ndarray, calibration: dict) -> np.ndarray:
+    """``clip((raw - low) / (high - low), 0, 1)``."""
+    low, high = float(calibration["low"]), float(calibration["high"])
+    return np.clip((np.asarray(raw, float) - low) / max(high - low, 1e-6), 0.0, 1.0)
+
+
+def fit_calibration(raw_score, demos, distance, frames_per_demo: int = 100, fraction: float = 0.1) -> dict:
+    """Calibration from demonstrations: ``high`` / ``low`` = median raw reward of the ``fraction`` of frames
+    with the smallest / largest generalized distance D (eqs. 1-3, normalized by ``distance``)."""
+    from sonographer.models.ranking import downsample_indices, state_differences
+
+    rewards, dists = [], []
+    for demo in demos:
+        keep = downsample_indices(len(demo), frames_per_demo)
+        rewards.append(np.asarray(raw_score(demo.frames[keep]), float))
+        dists.append(distance(state_differences(demo.X_RefI)[keep]))
+    r, d = np.concatenate(rewards), np.concatenate(dists)
+    order = np.argsort(d, kind="stable")
+    n = max(1, int(round(fraction * len(d))))
+    high, low = float(np.median(r[order[:n]])), float(np.median(r[order[-n:]]))
+    if high <= low:
+        raise DataError(f"cannot calibrate: the raw reward near the end poses ({high:.3f}) is not above the "
+                        f"reward far from them ({low:.3f}); the model did not learn a usable reward")
+    return {"low": low, "high": high, "fraction": fraction, "demonstrations": [d.name for d in demos]}

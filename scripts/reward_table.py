@@ -12,6 +12,8 @@ def main(out_dir: str) -> None:
     out = Path(out_dir)
     rows = []
     for path in sorted(out.glob("*.seen_test.json")):
+        if ".cal." in path.name:
+            continue
         name = path.name.split(".")[0]
         method, anatomy = name.rsplit("_", 1)
         row = {"method": method, "anatomy": anatomy}
@@ -22,6 +24,12 @@ def main(out_dir: str) -> None:
                 lows = [d["last_frame_reward"] for d in data["demonstrations"]]
                 row[split] = {"spearman": data["spearman"], "last_frame_reward": data["last_frame_reward"],
                               "min_last_frame_reward": min(lows), "count": len(lows)}
+            calibrated = out / f"{name}.cal.{split}.json"
+            if calibrated.exists() and split in row:
+                data = json.loads(calibrated.read_text())
+                row[split]["calibrated_last_frame_reward"] = data["last_frame_reward"]
+                row[split]["calibrated_min_last_frame_reward"] = min(
+                    d["last_frame_reward"] for d in data["demonstrations"])
         train = out / f"{name}.train.json"
         if train.exists():
             t = json.loads(train.read_text())
@@ -30,14 +38,18 @@ def main(out_dir: str) -> None:
         rows.append(row)
     order = {"ptr": 0, "gpsr": 1, "mi-gpsr": 2}
     rows.sort(key=lambda r: (r["anatomy"], order.get(r["method"], 9)))
-    lines = ["| anatomy | method | seen phantom, unseen demos: Spearman | last frame (min) | unseen phantom: Spearman "
-             "| last frame (min) | train s |", "|---|---|---|---|---|---|---|"]
+    lines = ["| anatomy | method | seen phantom, unseen demos: Spearman | last frame raw (min) | calibrated (min) "
+             "| unseen phantom: Spearman | last frame raw (min) | calibrated (min) | train s |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         s, u = r.get("seen_test", {}), r.get("unseen", {})
         fmt = lambda d, k: f"{d[k]:.3f}" if k in d and d[k] is not None else "-"
         lines.append(f"| {r['anatomy']} | {r['method']} | {fmt(s, 'spearman')} | {fmt(s, 'last_frame_reward')} "
-                     f"({fmt(s, 'min_last_frame_reward')}) | {fmt(u, 'spearman')} | {fmt(u, 'last_frame_reward')} "
-                     f"({fmt(u, 'min_last_frame_reward')}) | {r.get('train_seconds', 0):.0f} |")
+                     f"({fmt(s, 'min_last_frame_reward')}) | {fmt(s, 'calibrated_last_frame_reward')} "
+                     f"({fmt(s, 'calibrated_min_last_frame_reward')}) | {fmt(u, 'spearman')} | "
+                     f"{fmt(u, 'last_frame_reward')} ({fmt(u, 'min_last_frame_reward')}) | "
+                     f"{fmt(u, 'calibrated_last_frame_reward')} ({fmt(u, 'calibrated_min_last_frame_reward')}) | "
+                     f"{r.get('train_seconds', 0):.0f} |")
     text = "\n".join(lines) + "\n"
     (out / "table.md").write_text(text)
     (out / "table.json").write_text(json.dumps(rows, indent=2) + "\n")

@@ -30,6 +30,18 @@ def register(subparsers) -> None:
     ev.add_argument("--report", default=None, help="write the JSON report here")
     ev.add_argument("--plot", default=None, help="write a Fig. 10-like figure here (.png/.pdf/.svg)")
     ev.set_defaults(func=run_evaluate)
+    cal = sub.add_parser("calibrate", help="fit the monotonic reward calibration on the training demonstrations",
+                         description="Map the network's raw reward so that the training demonstrations' frames "
+                                     "nearest their end poses score 1 and the farthest 0 (clipped); rankings do "
+                                     "not change. Writes a new checkpoint.")
+    cal.add_argument("--model", required=True, help="reward checkpoint (.pt)")
+    cal.add_argument("--demos", nargs="+", required=True, metavar="DIR",
+                     help="demonstration folders; only the checkpoint's training demonstrations among them are used")
+    cal.add_argument("--out", required=True, help="the calibrated checkpoint to write (not --model)")
+    cal.add_argument("--fraction", type=float, default=0.1,
+                     help="fraction of nearest / farthest frames whose median raw reward maps to 1 / 0 (default 0.1)")
+    cal.add_argument("--report", default=None, help="write the JSON report here")
+    cal.set_defaults(func=run_calibrate)
 
 
 def register_bench(bench_subparsers) -> None:
@@ -77,8 +89,15 @@ def run_evaluate(args) -> int:
         distance = GlobalDistance.from_dict(scorer.checkpoint.distance)
     evaluation = evaluate_demonstrations(scorer.score, demos, distance, args.frames or None)
     report = {"model": str(args.model), "method": scorer.method, "demos": [str(d) for d in args.demos],
+              "calibrated": scorer.calibration is not None,
               "spearman": evaluation["spearman"], "last_frame_reward": evaluation["last_frame_reward"],
               "per_phantom": evaluation["per_phantom"], "demonstrations": evaluation["demonstrations"]}
+    if scorer.calibration is not None:
+        raw = evaluate_demonstrations(scorer.raw_score, demos, distance, args.frames or None)
+        report["raw"] = {"spearman": raw["spearman"], "last_frame_reward": raw["last_frame_reward"],
+                         "per_phantom": raw["per_phantom"],
+                         "last_frame_reward_per_demonstration": {r["name"]: r["last_frame_reward"]
+                                                                 for r in raw["demonstrations"]}}
     print(f"{'demonstration':28s} {'phantom':16s} {'Spearman':>9s} {'last frame':>11s}")
     for r in evaluation["demonstrations"]:
         print(f"{r['name']:28s} {r['phantom']:16s} {r['spearman']:9.3f} {r['last_frame_reward']:11.3f}")
@@ -88,6 +107,40 @@ def run_evaluate(args) -> int:
         plot_reward_curves(evaluation, args.plot, title=f"{scorer.method}: {args.model}")
     if args.report:
         write_json_report(args.report, report)
+    return 0
+
+
+def run_calibrate(args) -> int:
+    _threads()
+    from sonographer.errors import DataError
+    from sonographer.models.checkpoint import load_checkpoint, save_checkpoint
+    from sonographer.models.datasets import load_demonstrations
+    from sonographer.models.ranking import GlobalDistance, fit_global_distance, state_differences
+    from sonographer.models.scoring import RewardScorer, fit_calibration
+    from sonographer.reporting import check_output_path, write_json_report
+
+    check_output_path(args.out, [args.model, *args.demos])
+    if args.report:
+        check_output_path(args.report, [args.model, *args.demos, args.out])
+    checkpoint = load_checkpoint(args.model)
+    if checkpoint.training_state is not None:
+        raise DataError(f"{args.model} is an unfinished training run; finish it before calibrating")
+    demos = load_demonstrations(args.demos)
+    names = set(checkpoint.info.get("train_demonstrations", []))
+    chosen = [d for d in demos if d.name in names] if names else demos
+    if not chosen:
+        raise DataError(f"none of the checkpoint's training demonstrations ({', '.join(sorted(names))}) are in "
+                        f"{' '.join(args.demos)}")
+    distance = (GlobalDistance.from_dict(checkpoint.distance) if checkpoint.distance
+                else fit_global_distance([state_differences(d.X_RefI) for d in chosen]))
+    scorer = RewardScorer(checkpoint, calibrated=False)
+    checkpoint.calibration = fit_calibration(scorer.raw_score, chosen, distance, fraction=args.fraction)
+    save_checkpoint(args.out, checkpoint)
+    c = checkpoint.calibration
+    print(f"calibrated on {len(chosen)} demonstrations: raw {c['low']:.3f} -> 0, raw {c['high']:.3f} -> 1; "
+          f"wrote {args.out}")
+    if args.report:
+        write_json_report(args.report, {"model": str(args.model), "out": str(args.out), "calibration": c})
     return 0
 
 
