@@ -4,18 +4,22 @@
 # 1. Records 10 scripted-expert demonstrations per seen phantom (demonstration 9 ends off target, so that
 #    cleaning has something to reject) unless DEMOS already holds them.
 # 2. Trains MI-GPSR on 6 clean demonstrations per phantom (5 for training, 1 for validation), as the paper.
+# 3. Fits the monotonic reward calibration on the same training demonstrations.
 #
 # Usage: scripts/make_default_checkpoint.sh [DEMOS_DIR] [MODE]   (defaults: runs/demos station)
-# MODE is "kinematic" (B-mode simulator along the commanded trajectory) or "station" (the simulated iiwa).
+# MODE is "station" (the simulated iiwa with the live image synthesizer) or "kinematic" (the B-mode
+# simulator along the commanded trajectory; faster).  The shipped vessel checkpoint was made from station
+# recordings, the heart and kidney ones from kinematic recordings (see docs/reward.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi
 DEMOS=${1:-runs/demos}
 MODE=${2:-station}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-# The network and training settings of the shipped checkpoints (see docs/reward.md).
+# The network and training settings of the shipped checkpoints (the same as scripts/reward_experiment.sh).
 TRAIN_FLAGS=(--method mi-gpsr --select 6 --validation 1 --steps 2000 --image-size 32 32 --channels 8 16 32
              --pool-rows --normalization standardize --seed 0 --overwrite)
+mkdir -p runs/checkpoints
 seed=0
 for anatomy in vessel heart kidney; do
   folder="$DEMOS/${anatomy}_seen"
@@ -23,8 +27,10 @@ for anatomy in vessel heart kidney; do
     sonographer demos record --phantom "${anatomy}_seen" --count 10 --seed "$seed" --off-target 9 --rows 128 --cols 128 \
       --"$MODE" --out "$folder"
   fi
-  sonographer train "${TRAIN_FLAGS[@]}" --demos "$folder" --out "models/checkpoints/mi_gpsr_${anatomy}.pt" \
+  sonographer train "${TRAIN_FLAGS[@]}" --demos "$folder" --out "runs/checkpoints/mi-gpsr_${anatomy}.pt" \
     --report "models/checkpoints/mi_gpsr_${anatomy}.json"
+  sonographer reward calibrate --model "runs/checkpoints/mi-gpsr_${anatomy}.pt" --demos "$folder" \
+    --out "models/checkpoints/mi_gpsr_${anatomy}.pt" --report "models/checkpoints/mi_gpsr_${anatomy}.calibration.json"
   seed=$((seed + 1))
 done
 ls -l models/checkpoints/
