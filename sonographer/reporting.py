@@ -50,6 +50,9 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)
+    except OSError as error:  # e.g. ``path`` is a folder, or the disk is full
+        Path(tmp).unlink(missing_ok=True)
+        raise SonographerError(f"cannot write {path}: {error.strerror or error}") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

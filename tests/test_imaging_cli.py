@@ -27,12 +27,34 @@ def test_image_writes_png_and_report(tmp_path, capsys):
     (["--phantom", "liver", "--pose", "0", "0", "0", "0", "0", "0"], "unknown phantom 'liver'"),
     (["--phantom", "vessel_seen", "--preset", "x", "--pose", "0", "0", "0", "0", "0", "0"], "unknown preset"),
     (["--phantom", "vessel_seen", "--pose", "300", "0", "0", "0", "0", "0"], "outside phantom"),
+    (["--phantom", "vessel_seen", "--pose", "0", "0", "0", "0", "0", "0", "--force", "-1"], "--force"),
+    (["--phantom", "vessel_seen", "--pose", "0", "0", "0", "0", "0", "0", "--force", "nan"], "--force"),
+    (["--phantom", "vessel_seen", "--pose", "0", "0", "0", "0", "0", "0", "--gain-db", "nan"], "--gain-db"),
+    (["--phantom", "vessel_seen", "--pose", "0", "0", "0", "0", "0", "0", "--seed", "-1"], "--seed"),
+    (["--phantom", "vessel_seen", "--pose", "0", "0", "0", "0", "0", "0", "--rows", "100000"], "--rows"),
 ])
 def test_image_errors_are_one_line_exit_2(tmp_path, capsys, argv, needle):
     rc = main(["image", *argv, "--out", str(tmp_path / "x.png")])
     err = capsys.readouterr().err
     assert rc == 2 and needle in err and err.count("\n") == 1
     assert not (tmp_path / "x.png").exists()
+
+
+def test_report_path_that_is_a_folder_is_a_one_line_error(tmp_path, capsys):
+    folder = tmp_path / "reports"
+    folder.mkdir()
+    rc = main(["image", "--phantom", "vessel_seen", "--pose", "0", "0", "0", "0", "0", "0", "--rows", "16",
+               "--cols", "16", "--out", str(tmp_path / "x.png"), "--report", str(folder)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.startswith("sonographer: error: cannot write") and err.count("\n") == 1
+    assert folder.is_dir() and not list(folder.iterdir()) and not list(tmp_path.glob(".*.tmp"))
+
+
+@pytest.mark.parametrize("flag", ["--scatterers-per-cell", "--receive-f-number"])
+def test_validate_imaging_rejects_non_positive_settings(tmp_path, capsys, flag):
+    rc = main(["validate-imaging", flag, "0", "--report", str(tmp_path / "v.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and flag in err and err.count("\n") == 1
 
 
 def test_phantom_list_and_figure(tmp_path, capsys):

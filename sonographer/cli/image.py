@@ -18,8 +18,8 @@ import sys
 import time
 
 
-def _default_preset(phantom) -> str:
-    return "vascular" if phantom.kind in ("vessel", "calibration") else "exvivo"
+MAX_IMAGE_PIXELS = 4096
+"""Largest --rows / --cols of ``sonographer image`` (a larger image does not fit in memory)."""
 
 
 def register(subparsers) -> None:
@@ -78,13 +78,19 @@ def run_image(args: argparse.Namespace) -> int:
     from sonographer.geometry import probe_pose_from_vector
     from sonographer.imaging.bmode import BModeSimulator
     from sonographer.imaging.phantoms import get_phantom
-    from sonographer.imaging.presets import get_preset
+    from sonographer.imaging.presets import default_preset_name, get_preset
     from sonographer.reporting import atomic_write_bytes, check_output_path, write_json_report
 
     phantom = get_phantom(args.phantom)
-    preset = get_preset(args.preset or _default_preset(phantom), args.gain_db)
-    if args.rows < 2 or args.cols < 2:
-        raise SonographerError(f"--rows and --cols must be at least 2, got {args.rows} x {args.cols}")
+    if args.gain_db is not None and not np.isfinite(args.gain_db):
+        raise SonographerError(f"--gain-db {args.gain_db} must be a finite number of dB")
+    preset = get_preset(args.preset or default_preset_name(phantom.kind), args.gain_db)
+    if not (2 <= args.rows <= MAX_IMAGE_PIXELS and 2 <= args.cols <= MAX_IMAGE_PIXELS):
+        raise SonographerError(f"--rows and --cols must be in [2, {MAX_IMAGE_PIXELS}], got {args.rows} x {args.cols}")
+    if not (np.isfinite(args.force) and args.force >= 0):
+        raise SonographerError(f"--force {args.force} must be >= 0 N (0: no contact)")
+    if args.seed < 0:
+        raise SonographerError(f"--seed {args.seed} must be >= 0")
     out = check_output_path(args.out)
     x, y, z, rx, ry, rz = args.pose
     X_PhI = probe_pose_from_vector(x / 1e3, y / 1e3, z / 1e3, np.deg2rad(rx), np.deg2rad(ry), np.deg2rad(rz))
@@ -204,7 +210,19 @@ def run_validate(args: argparse.Namespace) -> int:
     from sonographer.imaging import validation as val
     from sonographer.reporting import check_output_path, write_json_report
 
+    import math
+
+    from sonographer.errors import SonographerError
+
+    for flag, value in (("--scatterers-per-cell", args.scatterers_per_cell),
+                        ("--receive-f-number", args.receive_f_number)):
+        if not (math.isfinite(value) and value > 0):
+            raise SonographerError(f"{flag} {value} must be a positive number")
+    if args.seed < 0:
+        raise SonographerError(f"--seed {args.seed} must be >= 0")
     report_path = check_output_path(args.report)
+    if args.figure:
+        check_output_path(args.figure, [report_path])
     config = val.ValidationConfig(scatterers_per_cell=args.scatterers_per_cell,
                                   receive_f_number=args.receive_f_number, seed=args.seed)
     x, z = val.grid(config)
@@ -216,7 +234,9 @@ def run_validate(args: argparse.Namespace) -> int:
     theirs = val.measure(theirs_env, x, z)
     comparison = val.compare(ours, theirs)
     preset = val.matched_preset(config)
-    report = {"command": "validate-imaging", "config": val.config_dict(config), "pymust_version": "0.1.9",
+    from importlib.metadata import version
+
+    report = {"command": "validate-imaging", "config": val.config_dict(config), "pymust_version": version("pymust"),
               "pymust_scatterers": n_scatterers, "pymust_seconds": theirs_s, "ours_seconds": ours_s,
               "matched_preset": {"center_frequency_hz": preset.center_frequency_hz,
                                  "fractional_bandwidth_two_way": preset.fractional_bandwidth,

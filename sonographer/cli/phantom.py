@@ -60,12 +60,12 @@ def draw_phantom(phantom, out, preset_name: str | None = None) -> dict:
     import numpy as np
     from matplotlib.colors import ListedColormap
 
-    from sonographer.geometry import probe_pose_from_vector, probe_vector_from_pose
+    from sonographer.geometry import PROBE_WIDTH_M, probe_pose_from_vector, probe_vector_from_pose
     from sonographer.imaging.bmode import BModeSimulator
-    from sonographer.imaging.presets import get_preset
+    from sonographer.imaging.presets import default_preset_name, get_preset
     from sonographer.reporting import atomic_write_bytes
 
-    preset = get_preset(preset_name or ("vascular" if phantom.kind in ("vessel", "calibration") else "exvivo"))
+    preset = get_preset(preset_name or default_preset_name(phantom.kind))
     L, W, H = phantom.box_size_m
     X_t = phantom.target_pose_Ph()
     v = probe_vector_from_pose(X_t)
@@ -93,7 +93,7 @@ def draw_phantom(phantom, out, preset_name: str | None = None) -> dict:
                          fontsize=9)
     axes[0, 0].set_xlabel("x_Ph (mm)")
     axes[0, 0].set_ylabel("y_Ph (mm)")
-    half = 0.0375 / 2
+    half = PROBE_WIDTH_M / 2
     ex = X_t[:3, 0]
     axes[0, 0].plot([(v[0] - half * ex[0]) * 1e3, (v[0] + half * ex[0]) * 1e3],
                     [(v[1] - half * ex[1]) * 1e3, (v[1] + half * ex[1]) * 1e3], "w-", lw=2, label="target view")

@@ -129,3 +129,9 @@ def get_preset(name: str | Preset, gain_db: float | None = None) -> Preset:
     if name not in _PRESETS:
         raise SonographerError(f"unknown preset {name!r}; known presets: {', '.join(_PRESETS)}")
     return _PRESETS[name].with_gain(gain_db)
+
+
+def default_preset_name(phantom_kind: str) -> str:
+    """The preset a phantom of ``phantom_kind`` is imaged with by default: "vascular" for the gel
+    vessel and calibration phantoms, "exvivo" for the wax kidney and heart phantoms."""
+    return "vascular" if phantom_kind in ("vessel", "calibration") else "exvivo"
