@@ -148,3 +148,18 @@ def test_cli_reports_bad_input_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "junk.igs.mha" in err
     assert not (tmp_path / "v.mha").exists()
+
+
+@pytest.mark.parametrize("clip, needle", [(["0", "0", "-5", "-5"], "--clip"),
+                                          (["10000", "10000", "5", "5"], "does not overlap")])
+def test_bad_clip_rectangle_is_a_one_line_error(tmp_path, capsys, sweep_file, clip, needle):
+    code = main(["compound", "--sweep", str(sweep_file), "--out", str(tmp_path / "v.mha"), "--clip", *clip])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and needle in err
+    assert not (tmp_path / "v.mha").exists()
+
+
+def test_negative_compare_tolerance_is_a_one_line_error(tmp_path, capsys, sweep_file):
+    code = main(["compare-volumes", str(sweep_file), str(sweep_file), "--tolerance", "-1"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--tolerance" in err and err.count("\n") == 1

@@ -115,6 +115,10 @@ def build_config(args, device_set):
         overrides["compounding"] = args.compounding
     if args.clip is not None:
         x, y, w, h = args.clip
+        if x < 0 or y < 0 or w < 1 or h < 1:
+            from sonographer.errors import ConfigError
+
+            raise ConfigError(f"--clip {x} {y} {w} {h}: the origin must be >= 0 and the width and height >= 1 px")
         overrides["clip_origin_px"], overrides["clip_size_px"] = (x, y), (w, h)
     overrides["hole_filling"] = tuple(_hole_filling(args.fill_holes, config.hole_filling))
     from dataclasses import replace
@@ -181,6 +185,10 @@ def run_compare_command(args) -> int:
     from sonographer.reporting import check_output_path, write_json_report
     from sonographer.tracked.volume import compare_volumes, read_volume
 
+    if args.tolerance < 0:
+        from sonographer.errors import SonographerError
+
+        raise SonographerError(f"--tolerance {args.tolerance} must be >= 0 grey levels")
     if args.report:
         check_output_path(args.report, [args.a, args.b])
     a, b = read_volume(args.a), read_volume(args.b)
@@ -219,11 +227,13 @@ PLUS_TESTS = {
 def run_bench_command(args) -> int:
     """Handler of ``sonographer bench compound``."""
     from sonographer.errors import SonographerError
-    from sonographer.reporting import write_json_report
+    from sonographer.reporting import check_output_path, write_json_report
     from sonographer.tracked.compounding import compound, config_from_plus
     from sonographer.tracked.sequence import read_sequence
     from sonographer.tracked.volume import compare_volumes, read_volume
 
+    if args.report:
+        check_output_path(args.report)
     folder = Path(args.data) if args.data else default_plus_data_dir()
     sweep = folder / "SpinePhantomFreehand.igs.mha"
     if not sweep.is_file():

@@ -483,6 +483,11 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
     start_cpu = time.process_time()
     if len(seq) == 0:
         raise DataError("empty sweep: the sequence has no frames to compound")
+    rows, cols = seq.image_shape
+    col_range, row_range, _ = _clip_ranges(config, rows, cols)
+    if len(col_range) == 0 or len(row_range) == 0:
+        raise DataError(f"clip rectangle origin {config.clip_origin_px}, size {config.clip_size_px} px does not "
+                        f"overlap the {cols} x {rows} px images")
     used = np.arange(0, len(seq), config.skip_interval)
     seq_used = seq if used.size == len(seq) else seq.subset(used)
     origin, grid = output_grid(seq_used, config)
@@ -492,8 +497,6 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
         raise DataError(f"output grid {nx} x {ny} x {nz} voxels is empty or too large; increase the spacing "
                         f"({1000 * np.asarray(config.spacing_m)} mm) or clip the images")
     spacing = np.asarray(config.spacing_m, dtype=float)
-    rows, cols = seq.image_shape
-    col_range, row_range, _ = _clip_ranges(config, rows, cols)
     fan = fan_mask(config, rows, cols)
     keep_pixels = None if fan is None else np.flatnonzero(
         fan[row_range.start:row_range.stop, col_range.start:col_range.stop].ravel())
