@@ -102,7 +102,9 @@ def probe_vector_from_pose(X_AI: np.ndarray) -> np.ndarray:
 
 
 def _wrap(angle: float) -> float:
-    return float((angle + np.pi) % (2 * np.pi) - np.pi) if angle != np.pi else float(np.pi)
+    """``angle`` wrapped into (-pi, pi]."""
+    wrapped = float((angle + np.pi) % (2 * np.pi) - np.pi)
+    return float(np.pi) if wrapped == -np.pi else wrapped
 
 
 @dataclass(frozen=True)

@@ -112,6 +112,8 @@ class UsImageSynthesizer(LeafSystem):
 
             self._video.write(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR))
         t = context.get_time()
+        if t < self._last_display:  # a new simulation (time restarted) with this system
+            self._last_display = -np.inf
         if self._meshcat is not None and t - self._last_display >= self._display_period - 1e-9:
             self._last_display = t
             draw_image_plane(self._meshcat, self._meshcat_path, image, self._sim.geometry, X_WI)
