@@ -117,6 +117,7 @@ def run_image(args: argparse.Namespace) -> int:
 def run_bench(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from sonographer.errors import SonographerError
     from sonographer.geometry import ImageGeometry, probe_pose_from_vector
     from sonographer.imaging.bmode import BModeSimulator
     from sonographer.imaging.slicing import VolumeSlicer
@@ -132,11 +133,13 @@ def run_bench(args: argparse.Namespace) -> int:
         pass
     from tqdm import tqdm
 
+    if args.images < 1 or args.slices < 1:
+        raise SonographerError(f"--images {args.images} and --slices {args.slices} must be at least 1")
     rng = np.random.default_rng(0)
     sim = BModeSimulator("vessel_seen", "vascular")
     poses = [probe_pose_from_vector(rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(-0.002, 0.0),
                                     rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(-np.pi, np.pi))
-             for _ in range(max(args.images, 1))]
+             for _ in range(args.images)]
     sim.image(poses[0])
     times, cpu = [], []
     for X in tqdm(poses, desc="live images", file=sys.stderr, leave=False):
@@ -151,7 +154,7 @@ def run_bench(args: argparse.Namespace) -> int:
     volume = Volume(data, origin_m=np.array([-0.075, -0.055, -0.06]), spacing_m=np.full(3, 0.3e-3),
                     covered=np.ones(shape, dtype=bool))
     geometry = ImageGeometry(depth_m=0.05)
-    n = max(args.slices, 1)
+    n = args.slices
     vertical = np.stack([probe_pose_from_vector(rng.uniform(-0.04, 0.04), rng.uniform(-0.03, 0.03), 0.0,
                                                 0.0, 0.0, rng.uniform(-np.pi, np.pi)) for _ in range(n)])
     oblique = np.stack([probe_pose_from_vector(rng.uniform(-0.04, 0.04), rng.uniform(-0.03, 0.03), 0.0,
