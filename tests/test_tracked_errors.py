@@ -163,3 +163,11 @@ def test_negative_compare_tolerance_is_a_one_line_error(tmp_path, capsys, sweep_
     code = main(["compare-volumes", str(sweep_file), str(sweep_file), "--tolerance", "-1"])
     err = capsys.readouterr().err
     assert code == 2 and "--tolerance" in err and err.count("\n") == 1
+
+
+def test_non_integer_ndims_is_a_data_error(tmp_path):
+    bad = tmp_path / "nd.mha"
+    bad.write_bytes(b"ObjectType = Image\nNDims = x\nDimSize = 2 2 1\nElementType = MET_UCHAR\n"
+                    b"ElementDataFile = LOCAL\n\0\0\0\0")
+    with pytest.raises(DataError, match=r"nd\.mha: NDims 'x'"):
+        fileio.read_metaimage(bad)

@@ -89,3 +89,14 @@ def test_covered_mask_round_trip(tmp_path):
     write_volume(other, tmp_path / "small.mha")
     with pytest.raises(DataError, match="mask grid"):
         read_volume(tmp_path / "v.nrrd", mask_path=tmp_path / "small.mha")
+
+
+def test_nrrd_with_per_axis_spacings_and_no_space_keeps_the_spacing(tmp_path):
+    from sonographer.tracked import fileio
+    from sonographer.tracked.volume import read_volume
+
+    data = np.arange(24, dtype=np.uint8).reshape(2, 3, 4)  # [z, y, x]
+    path = fileio.write_nrrd(tmp_path / "plain.nrrd", data, {"spacings": "0.5 0.25 2"})
+    volume = read_volume(path)
+    np.testing.assert_allclose(volume.spacing_m, [0.5e-3, 0.25e-3, 2e-3])
+    np.testing.assert_array_equal(volume.data, data)

@@ -166,16 +166,20 @@ def read_metaimage(path: str | os.PathLike) -> tuple[dict[str, str], np.ndarray]
         dims = [int(v) for v in field("DimSize").split()]
     except ValueError:
         raise DataError(f"{path}: DimSize {header.get('DimSize')!r} is not a list of integers") from None
-    ndims = int(header.get("NDims", len(dims)))
+    try:
+        ndims = int(header.get("NDims", len(dims)))
+        channels = int(header.get("ElementNumberOfChannels", "1"))
+    except ValueError:
+        raise DataError(f"{path}: NDims {header.get('NDims')!r} or ElementNumberOfChannels "
+                        f"{header.get('ElementNumberOfChannels')!r} is not an integer") from None
     if len(dims) != ndims or any(d < 0 for d in dims):
         raise DataError(f"{path}: DimSize {dims} does not match NDims {ndims}")
     type_name = field("ElementType")
     if type_name not in MET_TYPES:
         raise DataError(f"{path}: unsupported ElementType {type_name}")
     dtype = MET_TYPES[type_name]
-    channels = int(header.get("ElementNumberOfChannels", "1"))
     shape = tuple(reversed(dims)) + ((channels,) if channels > 1 else ())
-    data_file = header["ElementDataFile"]
+    data_file = field("ElementDataFile")
     if data_file.upper() != "LOCAL":
         payload = _read_bytes(path.parent / data_file)
     compressed = header.get("CompressedData", "False").lower() == "true"

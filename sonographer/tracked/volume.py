@@ -198,7 +198,12 @@ def _read_volume(path: Path) -> Volume:
         fields, _, data = fileio.read_nrrd(path)
         if data.ndim != 3:
             raise DataError(f"{path}: expected a 3-D volume, got {data.ndim}-D data")
-        directions = np.reshape(_parse_vector(path, fields.get("space directions", "(1,0,0) (0,1,0) (0,0,1)")), (-1, 3))
+        if "space directions" in fields:
+            directions = np.reshape(_parse_vector(path, fields["space directions"]), (-1, 3))
+        elif "spacings" in fields:  # a NRRD without a world space gives per-axis spacings
+            directions = np.diag(_parse_vector(path, fields["spacings"]))
+        else:
+            directions = np.eye(3)
         if directions.shape != (3, 3) or not np.allclose(directions, np.diag(np.diag(directions)), atol=1e-12) \
                 or np.any(np.diag(directions) <= 0):
             raise DataError(f"{path}: volume axes are not axis-aligned with positive spacing "
