@@ -68,6 +68,9 @@ class ProbeCommandPlan:
             self.profiles = ["linear"] * len(self.times_s)
         if not (len(self.times_s) == len(self.X_WI) == len(self.forces_N) == len(self.phases) == len(self.profiles)):
             raise ValueError("ProbeCommandPlan: times, poses, forces, phases and profiles must have equal lengths")
+        unknown = sorted({p for p in self.phases if p not in PHASES})
+        if unknown:  # the phase output would fail mid-simulation
+            raise ValueError(f"ProbeCommandPlan: unknown phase(s) {unknown}; use names from PHASES {PHASES}")
         if any(p not in ("linear", "accel", "decel") for p in self.profiles):
             raise ValueError("ProbeCommandPlan: profiles must be 'linear', 'accel' or 'decel'")
         if np.any(np.diff(self.times_s) <= 0):

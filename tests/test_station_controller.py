@@ -111,3 +111,5 @@ def test_plan_slerps_orientation():
                                atol=1e-12)
     with pytest.raises(ValueError):
         ProbeCommandPlan([0.0, 0.0], [X0, X1], [0.0, 0.0])
+    with pytest.raises(ValueError, match="unknown phase"):
+        ProbeCommandPlan([0.0, 1.0], [X0, X1], [0.0, 0.0], ["sweep", "done"])
