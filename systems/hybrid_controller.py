@@ -324,8 +324,13 @@ class HybridForceImpedanceController(LeafSystem):
                 inertia_new = inertia.copy()
             inertia_new[0] = age + 1
             discrete_state.get_mutable_vector(self._inertia_index).SetFromVector(inertia_new)
-            prev_out = discrete_state.get_mutable_vector(self._prev_index)
-            prev_out.SetFromVector(np.concatenate([X_des.translation(), R_des.reshape(-1, order="F")]))
+        else:
+            # keep tracking the desired pose while stopped, so that the velocity feedforward after an
+            # explicit ResetSafetyStop is not a finite difference over the whole stop
+            X_des = self.get_input_port(1).Eval(context)
+            R_des = X_des.rotation().matrix()
+        prev_out = discrete_state.get_mutable_vector(self._prev_index)
+        prev_out.SetFromVector(np.concatenate([X_des.translation(), R_des.reshape(-1, order="F")]))
         discrete_state.get_mutable_vector(self._tau_index).SetFromVector(tau)
         discrete_state.get_mutable_vector(self._stop_index).SetAtIndex(0, 1.0 if mem.stopped else 0.0)
         discrete_state.get_mutable_vector(self._status_index).SetFromVector(

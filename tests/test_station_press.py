@@ -143,3 +143,18 @@ def test_safety_latch_clears_only_by_explicit_reset(fault_force):
     controller = station.GetSubsystemByName("controller")
     controller.ResetSafetyStop(controller.GetMyMutableContextFromRoot(context))
     assert port.Eval(station_context)[0] == 0.0
+
+
+def test_controller_keeps_tracking_the_desired_pose_while_stopped(fault_depth):
+    # After an explicit reset the velocity feedforward is a finite difference against this memory;
+    # it must be the latest desired pose, not the one at the trip (the depth plan moves ~8 mm after it).
+    simulator = fault_depth.extra["simulator"]
+    station = fault_depth.extra["station"]
+    controller = station.GetSubsystemByName("controller")
+    context = controller.GetMyContextFromRoot(simulator.get_context())
+    t = context.get_time()
+    prev = context.get_discrete_state(4).value()  # previous desired pose [p; R column-major]
+    plan = fault_depth.plan
+    trip = fault_depth.report["safety_trip_time_s"]
+    assert np.linalg.norm(plan.pose(t)[:3, 3] - plan.pose(trip)[:3, 3]) > 1e-3  # the case is meaningful
+    np.testing.assert_allclose(prev[:3], plan.pose(t)[:3, 3], atol=1e-4)
