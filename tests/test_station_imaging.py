@@ -7,13 +7,13 @@ from sonographer.scenario import load_scenario
 
 
 def test_imaging_ports_give_an_image_on_the_probe_plane():
-    pytest.importorskip("sonographer.systems.us_image_synthesizer")
     from pydrake.math import RigidTransform
     from pydrake.systems.analysis import Simulator
 
     from sonographer.diagrams.station import (MakeAcquisitionStation, SetStationInitialConfiguration,
                                               SolveProbeIK)
-    from sonographer.geometry import probe_pose_from_vector
+    from sonographer.geometry import PROBE_WIDTH_M, probe_pose_from_vector
+    from sonographer.imaging.presets import get_preset
 
     scenario = load_scenario()
     scenario.imaging.enabled = True
@@ -36,7 +36,10 @@ def test_imaging_ports_give_an_image_on_the_probe_plane():
     p00 = X_WImage @ np.array([0.0, 0.0, 0.0, 1.0])
     X_WI_meas = station.GetOutputPort("X_WI").Eval(context).GetAsMatrix4()
     p_I = np.linalg.inv(X_WI_meas) @ p00
-    geometry_dx = 0.0375 / 24
-    assert p_I[0] == pytest.approx(-0.0375 / 2 + 0.5 * geometry_dx, abs=1e-9)
+    dx, dz = PROBE_WIDTH_M / 24, get_preset(scenario.imaging.preset).depth_m / 32
+    assert p_I[0] == pytest.approx(-PROBE_WIDTH_M / 2 + 0.5 * dx, abs=1e-9)
     assert p_I[1] == pytest.approx(0.0, abs=1e-9)
-    assert 0 < p_I[2] < 0.01
+    assert p_I[2] == pytest.approx(0.5 * dz, abs=1e-9)
+    # one column and one row step are dx along x_I and dz along z_I
+    p11 = np.linalg.inv(X_WI_meas) @ X_WImage @ np.array([1.0, 1.0, 0.0, 1.0])
+    np.testing.assert_allclose(p11[:3] - p_I[:3], [dx, 0.0, dz], atol=1e-9)
