@@ -5,18 +5,15 @@ import json
 
 import numpy as np
 import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-pydrake = pytest.importorskip("pydrake")
-
-from pydrake.common.value import AbstractValue  # noqa: E402
-from pydrake.math import RigidTransform, RollPitchYaw  # noqa: E402
-from pydrake.systems.analysis import Simulator  # noqa: E402
-from pydrake.systems.framework import DiagramBuilder  # noqa: E402
-from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource  # noqa: E402
-
-from sonographer.geometry import ImageGeometry  # noqa: E402
-from sonographer.imaging.phantoms import get_phantom  # noqa: E402
-from sonographer.systems.us_image_synthesizer import UsImageSynthesizer, image_plane_gltf  # noqa: E402
+from sonographer.geometry import ImageGeometry
+from sonographer.imaging.phantoms import get_phantom
+from sonographer.systems.us_image_synthesizer import UsImageSynthesizer, image_plane_gltf
 
 X_WPh = RigidTransform(RollPitchYaw(0.0, 0.0, 0.4), [0.55, -0.05, 0.08])
 GEOMETRY = ImageGeometry(depth_m=0.05, rows=96, cols=80)
