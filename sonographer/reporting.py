@@ -66,11 +66,18 @@ def write_json_report(path: str | os.PathLike, report: dict[str, Any]) -> Path:
 
 
 def check_output_path(output: str | os.PathLike, inputs: Iterable[str | os.PathLike] = ()) -> Path:
-    """Returns ``output`` as a Path after checking it is not one of ``inputs`` (never lose user data)."""
+    """Returns ``output`` as a Path after checking it is not one of ``inputs`` (never lose user data).
+
+    ``inputs`` may also name other outputs of the same run that do not exist yet (compared by path).
+    """
     output = Path(output)
     for candidate in inputs:
         candidate = Path(candidate)
-        if candidate.exists() and output.exists() and os.path.samefile(candidate, output):
+        if candidate.exists() and output.exists():
+            same = os.path.samefile(candidate, output)
+        else:  # not written yet (e.g. another output of the same run): compare the paths
+            same = candidate.resolve() == output.resolve()
+        if same:
             raise SonographerError(f"output {output} is also an input; choose another output path")
     if output.exists() and output.is_dir():
         raise SonographerError(f"output {output} is a folder; give a file path")

@@ -46,8 +46,22 @@ def test_report_path_that_is_a_folder_is_a_one_line_error(tmp_path, capsys):
     rc = main(["image", "--phantom", "vessel_seen", "--pose", "0", "0", "0", "0", "0", "0", "--rows", "16",
                "--cols", "16", "--out", str(tmp_path / "x.png"), "--report", str(folder)])
     err = capsys.readouterr().err
-    assert rc == 2 and err.startswith("sonographer: error: cannot write") and err.count("\n") == 1
+    assert rc == 2 and err.startswith("sonographer: error:") and str(folder) in err and err.count("\n") == 1
     assert folder.is_dir() and not list(folder.iterdir()) and not list(tmp_path.glob(".*.tmp"))
+    # the atomic writer itself turns the failed rename into a one-line error and leaves no temporary file
+    from sonographer.errors import SonographerError
+    from sonographer.reporting import write_json_report
+
+    with pytest.raises(SonographerError, match="cannot write"):
+        write_json_report(folder, {"a": 1})
+    assert folder.is_dir() and not list(tmp_path.glob(".*.tmp"))
+
+
+def test_report_may_not_overwrite_the_image(tmp_path, capsys):
+    out = tmp_path / "x.png"
+    rc = main(["image", "--phantom", "vessel_seen", "--pose", "0", "0", "0", "0", "0", "0", "--out", str(out),
+               "--report", str(out)])
+    assert rc == 2 and "is also an input" in capsys.readouterr().err and not out.exists()
 
 
 @pytest.mark.parametrize("flag", ["--scatterers-per-cell", "--receive-f-number"])

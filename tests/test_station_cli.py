@@ -77,6 +77,12 @@ def test_nan_press_point_or_yaw_is_a_one_line_error(capsys, flag):
     _one_line_error(capsys, ["press", flag, "nan"], flag, "finite")
 
 
+def test_report_and_html_on_the_same_path_is_a_one_line_error(capsys, tmp_path):
+    same = tmp_path / "run.out"
+    _one_line_error(capsys, ["press", "--report", str(same), "--html", str(same)], "is also an input")
+    assert not same.exists()
+
+
 def test_press_point_off_the_phantom_is_a_one_line_error(capsys):
     _one_line_error(capsys, ["press", "--slide-mm", "200"], "leaves the phantom")
 

@@ -92,6 +92,8 @@ def run_image(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise SonographerError(f"--seed {args.seed} must be >= 0")
     out = check_output_path(args.out)
+    if args.report:
+        check_output_path(args.report, [out])
     x, y, z, rx, ry, rz = args.pose
     X_PhI = probe_pose_from_vector(x / 1e3, y / 1e3, z / 1e3, np.deg2rad(rx), np.deg2rad(ry), np.deg2rad(rz))
     sim = BModeSimulator(phantom, preset, geometry=preset.geometry(args.rows, args.cols), seed=args.seed)

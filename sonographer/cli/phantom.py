@@ -42,6 +42,8 @@ def run_phantom(args: argparse.Namespace) -> int:
         raise SonographerError("give --phantom NAME and --out PNG (or --list)")
     phantom = get_phantom(args.phantom)
     out = check_output_path(args.out)
+    if args.report:
+        check_output_path(args.report, [out])
     report = draw_phantom(phantom, out, args.preset)
     if args.report:
         write_json_report(args.report, report)

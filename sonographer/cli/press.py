@@ -70,11 +70,11 @@ def _options(args):
                         probe_yaw_deg=args.probe_yaw_deg, hover_mm=args.hover_mm, x_mm=args.x_mm, y_mm=args.y_mm)
 
 
-def _check_report_path(path, scenario_path):
+def _check_report_path(path, inputs):
     from sonographer.reporting import check_output_path
 
     if path is not None:
-        check_output_path(path, [scenario_path])
+        check_output_path(path, inputs if isinstance(inputs, list) else [inputs])
 
 
 def _print_summary(report: dict) -> None:
@@ -105,7 +105,7 @@ def run_press_command(args) -> int:
     options = _options(args)
     _check_report_path(args.report, scenario_path)
     if args.html is not None:
-        _check_report_path(args.html, scenario_path)
+        _check_report_path(args.html, [scenario_path] + ([args.report] if args.report else []))
 
     from sonographer.diagrams.press import RunPress, validate_press_options
     from sonographer.imaging.phantoms import get_phantom
