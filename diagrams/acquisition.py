@@ -187,6 +187,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
 
     dt = scenario.plant.time_step
     loggers = {"contact_force": LogVectorOutput(station.GetOutputPort("contact_force"), builder, dt),
+               "wrench": LogVectorOutput(station.GetOutputPort("wrench_measured"), builder, dt),
                "phase": LogVectorOutput(supervisor.GetOutputPort("phase"), builder, 0.01)}
     visualizer = None
     if meshcat is not None:
@@ -300,7 +301,8 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
     X_WI_final = diagram.GetOutputPort("X_WI").Eval(context).GetAsMatrix4()
     errors = phantom_errors(h.phantom, h.X_WPh, X_WI_final).as_report() if phase == DONE else {
         "e_d_mm": None, "e_r_deg": None, "e_3d_mm": None}
-    forces = h.loggers["contact_force"].FindLog(context).data()[0]
+    # The safety stop acts on the force magnitude, so report that (not only the component along z_I).
+    forces = np.linalg.norm(h.loggers["wrench"].FindLog(context).data()[3:6], axis=0)
     sweep = h.recorder.sequence(context)
     video = h.video.sequence(context) if h.video is not None else None
     report: dict[str, Any] = {
@@ -309,7 +311,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         "phantom_pose": {"x_mm": scenario.phantom.x_mm, "y_mm": scenario.phantom.y_mm,
                          "yaw_deg": scenario.phantom.yaw_deg},
         **errors,
-        "max_force_N": float(np.max(np.abs(forces))) if len(forces) else 0.0,
+        "max_force_N": float(np.max(forces)) if len(forces) else 0.0,
         "n_coarse_images": None, "coarse_plan_s": None,
         "fine_strategy": scenario.fine_search.strategy,
         "fine_moves": summary["fine_moves"],

@@ -26,6 +26,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
+from sonographer.geometry import PROBE_THICKNESS_M, PROBE_WIDTH_M
 from sonographer.planning.config import FineSearchConfig
 from sonographer.planning.fine_search import FineSearch, offset_pose
 from sonographer.planning.scan_path import ScanPath
@@ -50,6 +51,40 @@ def _move_time(X_a: np.ndarray, X_b: np.ndarray, speed_m_s: float, turn_rad_s: f
     return max(minimum_s, dp / speed_m_s, angle / turn_rad_s)
 
 
+COMFORT_RZ_DEG = 45.0
+"""R_z (deg) at which the default probe mount (135 deg on the flange) puts joint 7 near 0: the IK of a
+downward probe over the default phantom gives q7 = 37 - 0.83 rz (deg) for rz in [-100, 160] deg."""
+
+
+def mirror_to_band(vector: np.ndarray, center_rz: float = math.radians(COMFORT_RZ_DEG)) -> np.ndarray:
+    """The pose vector of the same imaging plane with ``rz`` within +-90 deg of ``center_rz``.
+
+    ``(x, y, z, rx, ry, rz)`` and ``(x, y, z, -rx, -ry, rz + pi)`` are the probe turned by 180 deg about
+    its beam axis: the same plane, the image mirrored.  Picking the one nearer the arm's comfortable
+    orientation keeps joint 7 away from its limits and avoids half-turns between phases.
+    """
+    v = np.array(vector, dtype=float)
+    d = (v[5] - center_rz + math.pi) % (2 * math.pi) - math.pi
+    if abs(d) > math.pi / 2:
+        v[5] = v[5] + math.pi if d < 0 else v[5] - math.pi
+        v[3], v[4] = -v[3], -v[4]
+    v[5] = (v[5] + math.pi) % (2 * math.pi) - math.pi
+    return v
+
+
+def face_standoff(X_WI: np.ndarray, clearance_m: float) -> float:
+    """Distance to back off along -z_I from ``X_WI`` (face centre on the surface) so that the lowest corner
+    of the probe face (``PROBE_WIDTH_M`` x ``PROBE_THICKNESS_M``) is ``clearance_m`` above the surface's
+    height at the centre: a tilted probe otherwise meets the tissue with an edge first, inside the
+    pose-mode part of the descent."""
+    R = np.asarray(X_WI, float)[:3, :3]
+    corners = np.array([[sx * PROBE_WIDTH_M / 2, sy * PROBE_THICKNESS_M / 2, 0.0]
+                        for sx in (-1, 1) for sy in (-1, 1)])
+    lowest = float(np.min((corners @ R.T)[:, 2]))
+    rise_per_m = max(1e-3, -float(R[2, 2]))  # height gained per metre along -z_I
+    return (clearance_m - lowest) / rise_per_m
+
+
 def _along_axis(X: np.ndarray, distance_m: float) -> np.ndarray:
     """``X`` moved by ``distance_m`` along its own z_I (positive: into the tissue)."""
     out = X.copy()
@@ -57,8 +92,23 @@ def _along_axis(X: np.ndarray, distance_m: float) -> np.ndarray:
     return out
 
 
+def smooth_move_plan(X_from: np.ndarray, X_to: np.ndarray, t0: float, force_N: float, speed_m_s: float,
+                     turn_rad_s: float, knots: int = 8) -> ProbeCommandPlan:
+    """A move in contact from ``X_from`` to ``X_to`` starting at ``t0`` with a smooth-step speed profile
+    (``s = 3 tau^2 - 2 tau^3``, sampled at ``knots`` segments): the desired velocity, which the controller
+    feeds forward, rises from and returns to zero instead of jumping.  Peak speeds are ``speed_m_s`` and
+    ``turn_rad_s`` (the mean is two thirds of them)."""
+    duration = 1.5 * _move_time(X_from, X_to, speed_m_s, turn_rad_s)
+    straight = ProbeCommandPlan(np.array([0.0, 1.0]), np.array([X_from, X_to]), np.array([force_N, force_N]),
+                                ["press", "press"])
+    tau = np.linspace(0.0, 1.0, knots + 1)
+    progress = 3 * tau ** 2 - 2 * tau ** 3
+    poses = np.array([straight.pose(float(p)) for p in progress])
+    return ProbeCommandPlan(t0 + duration * tau, poses, np.full(len(tau), force_N), ["press"] * len(tau))
+
+
 def make_sweep_plan(path_W: ScanPath, X_WI_start: np.ndarray, force_N: float, speed_m_s: float,
-                    hover_m: float, travel_speed_m_s: float = 0.04, turn_rad_s: float = math.radians(30),
+                    hover_m: float, travel_speed_m_s: float = 0.04, turn_rad_s: float = math.radians(15),
                     standoff_m: float = 0.003, press_s: float = 1.0, contact_speed_m_s: float = 0.006,
                     slow_zone_m: float = 0.010) -> ProbeCommandPlan:
     """The sweep as a probe command plan: travel above the first line, press, sweep every line, retract.
@@ -68,7 +118,8 @@ def make_sweep_plan(path_W: ScanPath, X_WI_start: np.ndarray, force_N: float, sp
         X_WI_start: (4, 4) the probe's pose when the plan starts.
         force_N: contact force while on the tissue, N.
         speed_m_s: speed along the lines (and across between lines), m/s.
-        hover_m: travel height above the surface, m.
+        hover_m: height above the surface after the sweep, m; moves in the air (which turn the probe)
+            run half a probe width higher.
         travel_speed_m_s, turn_rad_s: speeds of the moves in the air.
         standoff_m: pose mode ends this far above the surface; force mode makes the contact.
         press_s: time to make contact and settle before the first line, s.
@@ -77,9 +128,11 @@ def make_sweep_plan(path_W: ScanPath, X_WI_start: np.ndarray, force_N: float, sp
             does not have to brake the arm from travel speed (docs/station.md).
 
     Phases: "approach" in the air, "press", "slide" along the lines (frames are recorded there),
-    "retract" back to the hover height, "done".
+    "retract" back to the hover height, "done".  The probe sweeps with its long axis along the path's
+    step direction, turned round where that is nearer the arm's comfortable orientation
+    (:func:`mirror_to_band`).
     """
-    surface = path_W.waypoint_poses()
+    surface = path_W.waypoint_poses(rz=mirror_to_band(np.array([0, 0, 0, 0, 0, path_W.rz]))[5])
     times, poses, forces, phases = [0.0], [np.asarray(X_WI_start, float)], [0.0], ["approach"]
 
     def knot(dt: float, X: np.ndarray, force: float, phase: str) -> None:
@@ -88,9 +141,10 @@ def make_sweep_plan(path_W: ScanPath, X_WI_start: np.ndarray, force_N: float, sp
         forces.append(force)
         phases.append(phase)
 
-    above = _along_axis(surface[0], -hover_m)
+    travel_m = hover_m + PROBE_WIDTH_M / 2
+    above = _along_axis(surface[0], -travel_m)
     knot(_move_time(poses[-1], above, travel_speed_m_s, turn_rad_s), above, 0.0, "approach")
-    for dt, X in _descent(surface[0], hover_m, standoff_m, travel_speed_m_s, contact_speed_m_s, slow_zone_m):
+    for dt, X in _descent(surface[0], travel_m, standoff_m, travel_speed_m_s, contact_speed_m_s, slow_zone_m):
         knot(dt, X, 0.0, "approach")
     phases[-1], forces[-1] = "press", force_N
     standoff = poses[-1]
@@ -117,23 +171,25 @@ def _descent(X_surface: np.ndarray, hover_m: float, standoff_m: float, travel_sp
 
 
 def make_approach_plan(X_from: np.ndarray, X_target: np.ndarray, force_N: float, hover_m: float,
-                       travel_speed_m_s: float = 0.04, turn_rad_s: float = math.radians(30),
+                       travel_speed_m_s: float = 0.04, turn_rad_s: float = math.radians(15),
                        standoff_m: float = 0.003, press_s: float = 1.5, contact_speed_m_s: float = 0.006,
                        slow_zone_m: float = 0.010) -> ProbeCommandPlan:
-    """Lift to ``hover_m`` above the surface, travel above ``X_target``, descend (the last
-    ``slow_zone_m`` at ``contact_speed_m_s``), press with ``force_N`` for ``press_s``.
+    """Lift to ``hover_m`` + half the probe width above the surface, travel above ``X_target`` (turning on
+    the way: the extra half width keeps the probe's ends off the tissue whatever the turn), descend (the
+    last ``slow_zone_m`` at ``contact_speed_m_s``), press with ``force_N`` for ``press_s``.
 
     Times start at 0; the last knot is the end of the press.
     """
     X_from = np.asarray(X_from, float)
+    travel_m = hover_m + PROBE_WIDTH_M / 2
     lifted = X_from.copy()
-    lifted[2, 3] = max(X_from[2, 3], X_target[2, 3] + hover_m)
-    above = _along_axis(X_target, -hover_m)
+    lifted[2, 3] = max(X_from[2, 3], X_target[2, 3] + travel_m)
+    above = _along_axis(X_target, -travel_m)
     times, poses = [0.0], [X_from]
     for X in (lifted, above):
         times.append(times[-1] + _move_time(poses[-1], X, travel_speed_m_s, turn_rad_s))
         poses.append(X)
-    for dt, X in _descent(X_target, hover_m, standoff_m, travel_speed_m_s, contact_speed_m_s, slow_zone_m):
+    for dt, X in _descent(X_target, travel_m, standoff_m, travel_speed_m_s, contact_speed_m_s, slow_zone_m):
         times.append(times[-1] + dt)
         poses.append(X)
     times.append(times[-1] + press_s)
@@ -233,16 +289,15 @@ class FineSearchSupervisor(LeafSystem):
         return context.get_abstract_state(self._box).get_value()
 
     def _target(self, box: _Box, offset: np.ndarray) -> np.ndarray:
-        # Commanded 3 mm above the surface like the approach's last knot: in force mode the position along
-        # z_I is free, and a jump there would enter the controller's velocity feedforward.
-        return _along_axis(offset_pose(box.coarse_vector, offset), -_STANDOFF_M)
+        # Commanded with the face's lowest corner 3 mm above the surface like the approach's last knot: in
+        # force mode the position along z_I is free, and a jump there would enter the velocity feedforward.
+        X = offset_pose(box.coarse_vector, offset)
+        return _along_axis(X, -face_standoff(X, _STANDOFF_M))
 
     def _start_move(self, box: _Box, s: np.ndarray, t: float, X_to: np.ndarray) -> None:
         X_from = box.move.X_WI[-1] if box.move is not None else box.approach.X_WI[-1]
-        duration = _move_time(X_from, X_to, self._speed, self._turn)
-        box.move = ProbeCommandPlan(np.array([t, t + duration]), np.array([X_from, X_to]),
-                                    np.array([self._force, self._force]), ["press", "press"])
-        s[_T_MOVE_END] = t + duration
+        box.move = smooth_move_plan(X_from, X_to, t, self._force, self._speed, self._turn)
+        s[_T_MOVE_END] = box.move.end_time_s
 
     # --- the state machine ---------------------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
@@ -263,9 +318,10 @@ class FineSearchSupervisor(LeafSystem):
             if ready < -0.5:
                 s[_PHASE], s[_T_PHASE], changed = FAILED, t, True
             elif ready > 0.5:
-                box.coarse_vector = np.array(self.GetInputPort("coarse_vector").Eval(context), float)
-                box.approach = make_approach_plan(self._sweep.X_WI[-1], offset_pose(box.coarse_vector, np.zeros(4)),
-                                                  self._force, self._hover, standoff_m=_STANDOFF_M,
+                box.coarse_vector = mirror_to_band(self.GetInputPort("coarse_vector").Eval(context))
+                X_coarse = offset_pose(box.coarse_vector, np.zeros(4))
+                box.approach = make_approach_plan(self._sweep.X_WI[-1], X_coarse, self._force, self._hover,
+                                                  standoff_m=face_standoff(X_coarse, _STANDOFF_M),
                                                   contact_speed_m_s=self._contact_speed)
                 s[_PHASE], s[_T_PHASE], changed = APPROACH, t, True
         elif phase == APPROACH:

@@ -174,3 +174,17 @@ def test_visualizer_draws_path_candidates_and_plane():
     c = reward_colors(np.array([0.0, 0.5, 1.0]))
     np.testing.assert_allclose(c[:, 0], [0.15, 0.2, 0.8])
     np.testing.assert_allclose(c[:, 2], [1.0, 0.9, 0.1])
+
+
+@pytest.mark.parametrize("rz_deg", [180.0, 95.0, -90.0, 140.0, -50.0, 0.0, 134.0, -46.0])
+def test_mirror_to_band_keeps_the_plane_and_the_comfortable_yaw(rz_deg):
+    from sonographer.systems.fine_search_supervisor import COMFORT_RZ_DEG, mirror_to_band
+
+    v = np.array([0.5, 0.01, 0.06, math.radians(12.0), 0.0, math.radians(rz_deg)])
+    m = mirror_to_band(v)
+    X, Xm = probe_pose_from_vector(*v), probe_pose_from_vector(*m)
+    np.testing.assert_allclose(Xm[:3, 2], X[:3, 2], atol=1e-12)          # same beam
+    np.testing.assert_allclose(abs(Xm[:3, 0] @ X[:3, 0]), 1.0, atol=1e-12)  # same long axis line
+    np.testing.assert_allclose(Xm[:3, 3], X[:3, 3])
+    d = (math.degrees(m[5]) - COMFORT_RZ_DEG + 180.0) % 360.0 - 180.0
+    assert abs(d) <= 90.0 + 1e-9

@@ -125,8 +125,9 @@ class FineSearchConfig:
         golden_tol_mm: golden-section bracket width at which an axis search stops, mm (and the same
             number in degrees for the angles).
         max_moves: hard cap on robot moves (0 = no cap).
-        move_speed_mm_s: probe speed between search poses, mm/s.
-        turn_speed_deg_s: probe turning speed between search poses, deg/s.
+        move_speed_mm_s: peak probe speed between search poses (smooth-step profile), mm/s.
+        turn_speed_deg_s: peak turning speed between search poses, deg/s (faster turns of a tilted probe
+            in contact lost contact and then slammed into the 25 N stop in the yawed-phantom trials).
         settle_s: wait after each move before the image is scored, s.
     """
 
@@ -140,9 +141,9 @@ class FineSearchConfig:
     cycles: int = 2
     golden_tol_mm: float = 1.0
     max_moves: int = 0
-    move_speed_mm_s: float = 20.0
-    turn_speed_deg_s: float = 20.0
-    settle_s: float = 0.25
+    move_speed_mm_s: float = 10.0
+    turn_speed_deg_s: float = 5.0
+    settle_s: float = 0.4
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for an unknown strategy or non-positive sizes."""

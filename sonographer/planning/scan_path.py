@@ -60,14 +60,15 @@ class ScanPath:
         """(2n, 3) corner points of the path in visiting order, metres."""
         return self.lines.reshape(-1, 3).copy()
 
-    def waypoint_poses(self, z_offset_m: float = 0.0) -> np.ndarray:
+    def waypoint_poses(self, z_offset_m: float = 0.0, rz: float | None = None) -> np.ndarray:
         """(2n, 4, 4) probe poses ``X_AI`` at the waypoints, beam down, long axis along the step direction.
 
-        ``z_offset_m`` is added to each waypoint's height (e.g. negative to press into the surface).
+        ``z_offset_m`` is added to each waypoint's height (e.g. negative to press into the surface);
+        ``rz`` overrides :attr:`rz` (``rz + pi`` sweeps the same strips with the probe turned round).
         """
         pts = self.waypoints()
-        return np.stack([probe_pose_from_vector(p[0], p[1], p[2] + z_offset_m, 0.0, 0.0, self.rz)
-                         for p in pts])
+        rz = self.rz if rz is None else float(rz)
+        return np.stack([probe_pose_from_vector(p[0], p[1], p[2] + z_offset_m, 0.0, 0.0, rz) for p in pts])
 
 
 def parallelogram_corners(p1: np.ndarray, p2: np.ndarray, p3: np.ndarray) -> np.ndarray:
