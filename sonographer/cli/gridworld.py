@@ -18,8 +18,9 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "gridworld", help="grid-world benchmark (paper Table 1): ME-IRL, PTR, GPSR and ours vs ground truth",
         description="For random point and 1 x 5 line targets in a 20 x 20 grid: sub-optimal demonstrations "
-                    "from a briefly trained Q-learner, reward maps from ME-IRL, PTR, GPSR and our improved GPSR "
-                    "(nearest-end pairing, score loss), Q-learning (500 episodes) on each map, success of 20 random starts per target. "
+                    "from a briefly trained Q-learner, reward maps from ME-IRL, PTR, GPSR and our improved "
+                    "GPSR (nearest-end pairing, score loss), Q-learning (500 episodes) on each map, success "
+                    "of 20 random starts per target. "
                     "Prints the success rates beside the paper's and writes a JSON report and a figure of the "
                     "reward maps (like the paper's Fig. 9).")
     parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
