@@ -134,7 +134,8 @@ def ranking_pairs(pairing: str, demonstrations: Sequence[np.ndarray]) -> tuple[n
     return pairs, labels
 
 
-def cell_pair_weights(cells: np.ndarray, pairs: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def cell_pair_weights(cells: np.ndarray, pairs: np.ndarray,
+                      labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Aggregates frame pairs into pairs of distinct cells with soft labels and counts.
 
     Frames in the same cell share the network's output, and the BCE is linear in the label, so the
