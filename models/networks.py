@@ -199,32 +199,30 @@ class VAE(nn.Module):
         return rec + beta * kl, z, mu
 
 
-class PtrModel(nn.Module):
-    """PTR: VAE + reward FCN on the sampled code, trained end to end with temporal ranking pairs."""
-
-    method = "ptr"
+class _VaeRewardModel(nn.Module):
+    """A VAE and the reward FCN on its code (shared by PTR and GPSR)."""
 
     def __init__(self, config: NetworkConfig):
         super().__init__()
         self.config = config
         self.vae = VAE(config)
         self.head = RewardHead(config.latent_dim, config.reward_hidden)
+
+
+class PtrModel(_VaeRewardModel):
+    """PTR: VAE + reward FCN on the sampled code, trained end to end with temporal ranking pairs."""
+
+    method = "ptr"
 
     def reward(self, x: torch.Tensor) -> torch.Tensor:
         mu, _ = self.vae.encode(x)
         return self.head(mu)
 
 
-class GpsrModel(nn.Module):
+class GpsrModel(_VaeRewardModel):
     """GPSR: a pre-trained (frozen) VAE encoder and the reward FCN on its mean code."""
 
     method = "gpsr"
-
-    def __init__(self, config: NetworkConfig):
-        super().__init__()
-        self.config = config
-        self.vae = VAE(config)
-        self.head = RewardHead(config.latent_dim, config.reward_hidden)
 
     def reward(self, x: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
