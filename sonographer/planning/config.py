@@ -30,7 +30,9 @@ class ScanConfig:
         hover_mm: height above the surface for moves between phases, mm.
         spacing_mm: voxel size of the compounded volume, mm.
         interpolation: compounding interpolation, "linear" or "nearest".
-        compounding: "maximum", "mean" or "latest".
+        compounding: "mean" (default), "maximum" or "latest".  Mean keeps the live images' grey-level
+            statistics; with "maximum" the kidney model's coarse pose was 5.4 mm / 25 deg off (mean:
+            0.6 mm / 0 deg) on the same kinematic sweep.
     """
 
     region_mm: list[list[float]] = field(default_factory=list)
@@ -41,7 +43,7 @@ class ScanConfig:
     hover_mm: float = 15.0
     spacing_mm: float = 0.5
     interpolation: str = "linear"
-    compounding: str = "maximum"
+    compounding: str = "mean"
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for impossible values."""
