@@ -10,6 +10,7 @@ compounding and coarse planner + live reward + fine-search supervisor.
     output_ports:
     - X_WI              # measured probe pose
     - contact_force     # (1,) N
+    - safety_stopped    # (1,) 0/1, the station's latched 25 N stop
     - phase             # (1,) index into systems.fine_search_supervisor.PHASES
     - search_status     # (3,) [moves, best reward, done]
     - reward            # (1,) live reward
@@ -199,6 +200,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
 
     builder.ExportOutput(station.GetOutputPort("X_WI"), "X_WI")
     builder.ExportOutput(station.GetOutputPort("contact_force"), "contact_force")
+    builder.ExportOutput(station.GetOutputPort("safety_stopped"), "safety_stopped")
     builder.ExportOutput(supervisor.GetOutputPort("phase"), "phase")
     builder.ExportOutput(supervisor.GetOutputPort("search_status"), "search_status")
     builder.ExportOutput(reward.GetOutputPort("reward"), "reward")
@@ -261,7 +263,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=None, desc="scan", unit=" sim s", leave=False, mininterval=1.0,
-                   bar_format="{desc} [{postfix}]: {n:.1f} sim s [{elapsed}]")
+                   bar_format="{desc}: {n:.1f} sim s [{elapsed}]")
     marks = {"last": 0.0, "phase": -1}
 
     def monitor(root_context):
@@ -270,7 +272,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         if phase != marks["phase"]:
             marks["phase"] = phase
             if bar is not None:
-                bar.set_postfix_str(PHASES[phase])
+                bar.set_description_str(f"scan [{PHASES[phase]}]")
         if bar is not None and t - marks["last"] >= 0.5:
             bar.update(t - marks["last"])
             marks["last"] = t
@@ -312,6 +314,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
                          "yaw_deg": scenario.phantom.yaw_deg},
         **errors,
         "max_force_N": float(np.max(forces)) if len(forces) else 0.0,
+        "safety_stopped": bool(diagram.GetOutputPort("safety_stopped").Eval(context)[0] > 0.5),
         "n_coarse_images": None, "coarse_plan_s": None,
         "fine_strategy": scenario.fine_search.strategy,
         "fine_moves": summary["fine_moves"],

@@ -95,6 +95,7 @@ def test_short_scan_regression():
     r = result.report
     assert r["status"] == "done", r["failure"]
     assert r["max_force_N"] < 25.0
+    assert r["safety_stopped"] is False
     assert r["fine_moves"] == 10
     got = json.loads(json.dumps(_pinned(r), default=float))
     if os.environ.get("SONOGRAPHER_REGENERATE_BASELINES") or not BASELINE.exists():

@@ -181,7 +181,7 @@ def format_scan_summary(r: dict) -> str:
         f"phantom {r['phantom']} ({r['anatomy']}), status {r['status']}",
         f"{kind} = {_fmt(r.get('e_d_mm'), '.2f')} mm, {rot} = {_fmt(r.get('e_r_deg'), '.2f')} deg "
         f"(coarse: {_fmt(r.get('coarse_e_d_mm'), '.2f')} mm, {_fmt(r.get('coarse_e_r_deg'), '.2f')} deg)",
-        f"max force {_fmt(r.get('max_force_N'), '.1f')} N; sweep {r.get('sweep_frames')} frames; "
+        f"max force {_fmt(r.get('max_force_N'), '.1f')} N (safety stop {'TRIPPED' if r.get('safety_stopped') else 'not tripped'}); sweep {r.get('sweep_frames')} frames; "
         f"coarse plan {_fmt(r.get('coarse_plan_s'), '.1f')} s over {r.get('n_coarse_images')} images "
         f"({_fmt(r.get('coarse_slice_ms_per_image'), '.2f')} + {_fmt(r.get('coarse_reward_ms_per_image'), '.2f')} ms/image); "
         f"fine search {r.get('fine_strategy')}: {r.get('fine_moves')} moves",
