@@ -107,31 +107,16 @@ def run_press_command(args) -> int:
     if args.html is not None:
         _check_report_path(args.html, [scenario_path] + ([args.report] if args.report else []))
 
+    from sonographer.cli._meshcat import start_meshcat, write_html_replay
     from sonographer.diagrams.press import RunPress, validate_press_options
     from sonographer.imaging.phantoms import get_phantom
 
     validate_press_options(options, get_phantom(scenario.phantom.name).box_size_m)
-    meshcat = None
-    if args.meshcat or args.html:
-        from pydrake.geometry import Meshcat, MeshcatParams
-
-        meshcat = Meshcat(MeshcatParams(host="localhost"))
-        if args.meshcat:
-            print(f"press: Meshcat at {meshcat.web_url()}", file=sys.stderr)
-        if args.html:
-            meshcat.StartRecording(frames_per_second=1.0 / scenario.visualization.publish_period_s,
-                                   set_visualizations_while_recording=bool(args.meshcat))
+    meshcat = start_meshcat("press", args.meshcat, args.html, scenario.visualization.publish_period_s)
     result = RunPress(scenario, options, meshcat, progress=True, realtime=args.meshcat)
     report = dict(result.report)
     report["scenario"] = str(scenario_path)
-    if meshcat is not None and args.html:
-        from sonographer.reporting import atomic_write_bytes
-
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-        atomic_write_bytes(args.html, meshcat.StaticHtml().encode())
-        report["html"] = str(args.html)
-        print(f"press: wrote replay {args.html}", file=sys.stderr)
+    write_html_replay("press", meshcat, args.html, report)
     _print_summary(report)
     if args.report:
         from sonographer.reporting import write_json_report

@@ -117,7 +117,8 @@ def run_scan_command(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     from sonographer.diagrams.acquisition import RunScan, match_live_image_size
     from sonographer.imaging.phantoms import get_phantom
-    from sonographer.reporting import atomic_write_bytes, check_output_path, write_json_report
+    from sonographer.cli._meshcat import start_meshcat, write_html_replay
+    from sonographer.reporting import check_output_path, write_json_report
     from sonographer.scenario import resolve_scenario_path
     from sonographer.tracked.volume import write_volume
 
@@ -132,16 +133,7 @@ def run_scan_command(args: argparse.Namespace) -> int:
     video_path = check_output_path(out / "bmode.mp4", inputs)
     if args.html:
         check_output_path(args.html, inputs)
-    meshcat = None
-    if args.meshcat or args.html:
-        from pydrake.geometry import Meshcat, MeshcatParams
-
-        meshcat = Meshcat(MeshcatParams(host="localhost"))
-        if args.meshcat:
-            print(f"scan: Meshcat at {meshcat.web_url()}", file=sys.stderr)
-        if args.html:
-            meshcat.StartRecording(frames_per_second=1.0 / scenario.visualization.publish_period_s,
-                                   set_visualizations_while_recording=bool(args.meshcat))
+    meshcat = start_meshcat("scan", args.meshcat, args.html, scenario.visualization.publish_period_s)
     result = RunScan(scenario, scorer, meshcat, progress=True, realtime=args.meshcat)
     report = dict(result.report)
     report["scenario"] = str(resolve_scenario_path(args.scenario))
@@ -155,11 +147,7 @@ def run_scan_command(args: argparse.Namespace) -> int:
         fps = 1.0 / float(times[1] - times[0]) if len(times) > 1 else 1.0 / period
         write_video(result.video.frames, video_path, fps)
         report["video"] = str(video_path)
-    if meshcat is not None and args.html:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-        atomic_write_bytes(args.html, meshcat.StaticHtml().encode())
-        report["html"] = str(args.html)
+    write_html_replay("scan", meshcat, args.html, report)
     write_json_report(report_path, report)
     print(format_scan_summary(report))
     print(f"scan: wrote {report_path}", file=sys.stderr)
