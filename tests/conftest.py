@@ -15,13 +15,19 @@ try:
 except ImportError:  # pragma: no cover
     pass
 
-SHARED_DATA = Path(os.environ.get("SONOGRAPHER_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+def _shared_data_candidates() -> list[Path]:
+    """Where the shared test data may be: $SONOGRAPHER_SHARED_DATA, ``../shared/data`` beside the
+    checkout, or the project's work folder ``/work/shared/data``."""
+    if "SONOGRAPHER_SHARED_DATA" in os.environ:
+        return [Path(os.environ["SONOGRAPHER_SHARED_DATA"])]
+    return [Path(__file__).resolve().parents[2] / "shared" / "data", Path("/work/shared/data")]
 
 
 @pytest.fixture
 def plus_data_dir() -> Path:
     """The PLUS test data folder (``../shared/data/plus``); skips the test where it is absent."""
-    folder = SHARED_DATA / "plus"
-    if not folder.is_dir():
-        pytest.skip(f"PLUS test data not found at {folder} (set SONOGRAPHER_SHARED_DATA)")
-    return folder
+    for folder in (c / "plus" for c in _shared_data_candidates()):
+        if folder.is_dir():
+            return folder
+    pytest.skip("PLUS test data not found in " + ", ".join(str(c) for c in _shared_data_candidates())
+                + " (set SONOGRAPHER_SHARED_DATA)")
