@@ -35,6 +35,7 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from sonographer.errors import SonographerError
+from sonographer.imaging.presets import default_preset_name
 from sonographer.geometry import PROBE_WIDTH_M, ImageGeometry, probe_pose_from_vector
 from sonographer.planning.coarse import check_image_shape, model_input_size, slice_geometry
 from sonographer.planning.metrics import phantom_errors
@@ -433,7 +434,7 @@ def scan_trial(settings: ScanTrialSettings, spec) -> dict[str, Any]:
         scenario, random_seed=spec.seed,
         phantom=dataclasses.replace(scenario.phantom, name=spec.anatomy, yaw_deg=spec.phantom_yaw_deg),
         imaging=dataclasses.replace(scenario.imaging, seed=spec.seed % (2 ** 31), rows=rows, cols=cols,
-                                    preset="vascular" if phantom.kind == "vessel" else "exvivo"))
+                                    preset=default_preset_name(phantom.kind)))
     if settings.strategy:
         scenario = dataclasses.replace(scenario, fine_search=dataclasses.replace(scenario.fine_search,
                                                                                  strategy=settings.strategy))

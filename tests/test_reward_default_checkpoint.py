@@ -9,17 +9,17 @@ from sonographer.models.scoring import DEFAULT_CHECKPOINTS, RewardScorer, defaul
 
 @pytest.mark.parametrize("anatomy", sorted(DEFAULT_CHECKPOINTS))
 def test_default_checkpoint_prefers_the_standard_plane(anatomy):
-    from sonographer.demos.recording import DEFAULT_PRESET, lowered_to_contact
+    from sonographer.demos.recording import lowered_to_contact
     from sonographer.imaging.bmode import BModeSimulator
     from sonographer.imaging.phantoms import get_phantom
-    from sonographer.imaging.presets import get_preset
+    from sonographer.imaging.presets import default_preset_name, get_preset
 
     path = default_checkpoint(anatomy)
     assert path.stat().st_size < 5e6
     scorer = RewardScorer.from_checkpoint(path)
     assert scorer.method == "mi-gpsr" and scorer.image_shape == (128, 128)
     phantom = get_phantom(f"{anatomy}_seen")
-    preset = get_preset(DEFAULT_PRESET[phantom.kind])
+    preset = get_preset(default_preset_name(phantom.kind))
     sim = BModeSimulator(phantom, preset, geometry=preset.geometry(128, 128), seed=0)
     X_PhT = phantom.target_pose_Ph()
     offsets = [(0, 0, 0, 0, 0), (0, 0.010, 0, 0, 0), (0, 0.006, 0, 0, np.deg2rad(40)), (0, 0, 0, 0, np.deg2rad(60))]

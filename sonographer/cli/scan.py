@@ -201,13 +201,13 @@ def run_bench_fine_search(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     from sonographer.geometry import ImageGeometry
     from sonographer.imaging.phantoms import get_phantom
-    from sonographer.imaging.presets import get_preset
+    from sonographer.imaging.presets import default_preset_name, get_preset
     from sonographer.planning.bench import bench_fine_search
     from sonographer.reporting import write_json_report
 
     phantom = get_phantom(args.phantom)
     scorer, path = load_scorer(args.model, phantom.kind)
-    depth = get_preset("vascular" if phantom.kind == "vessel" else "exvivo").depth_m
+    depth = get_preset(default_preset_name(phantom.kind)).depth_m
     rows, cols = scorer.image_shape
     report = bench_fine_search(scorer.score, args.phantom, n_starts=args.starts, start_error_mm=args.start_error_mm,
                                start_error_deg=args.start_error_deg, seed=args.seed,

@@ -28,7 +28,6 @@ from sonographer.errors import SonographerError
 from sonographer.geometry import PROBE_THICKNESS_M, PROBE_WIDTH_M
 
 MODES = ("kinematic", "station")
-DEFAULT_PRESET = {"vessel": "vascular", "kidney": "exvivo", "heart": "exvivo"}
 
 
 @dataclass
@@ -83,7 +82,9 @@ def lowered_to_contact(X_PhI: np.ndarray, press_depth_m: float) -> np.ndarray:
 
 
 def _preset_for(config: RecordConfig, phantom) -> str:
-    return config.preset or DEFAULT_PRESET.get(phantom.kind, "vascular")
+    from sonographer.imaging.presets import default_preset_name
+
+    return config.preset or default_preset_name(phantom.kind)
 
 
 def record_kinematic(config: RecordConfig, plan: ExpertPlan, simulator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

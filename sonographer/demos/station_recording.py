@@ -26,14 +26,14 @@ SETTLE_S = 1.0
 
 def station_scenario(config):
     """The recording scenario: ``config.scenario`` with the phantom and the imaging settings of ``config``."""
-    from sonographer.demos.recording import DEFAULT_PRESET
+    from sonographer.imaging.presets import default_preset_name
     from sonographer.imaging.phantoms import get_phantom
     from sonographer.scenario import load_scenario
 
     scenario = load_scenario(config.scenario)
     phantom = get_phantom(config.phantom)
     imaging = dataclasses.replace(scenario.imaging, enabled=True,
-                                  preset=config.preset or DEFAULT_PRESET.get(phantom.kind, "vascular"),
+                                  preset=config.preset or default_preset_name(phantom.kind),
                                   rows=config.rows, cols=config.cols, period_s=1.0 / config.expert.rate_hz,
                                   gain_db=float(config.gain_db or 0.0))
     return dataclasses.replace(scenario, phantom=dataclasses.replace(scenario.phantom, name=config.phantom),

@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from sonographer.geometry import PROBE_WIDTH_M, ImageGeometry, probe_pose_from_vector, probe_vector_from_pose
+from sonographer.imaging.presets import default_preset_name
 from sonographer.planning.config import CoarsePlannerConfig
 from sonographer.planning.scan_path import plan_scan_path
 
@@ -40,7 +41,7 @@ def kinematic_sweep(phantom_name: str = "vessel_seen", region_mm=((60.0, -30.0),
     from sonographer.tracked.sequence import TrackedSequence
 
     phantom = get_phantom(phantom_name)
-    preset = preset or ("vascular" if phantom.kind == "vessel" else "exvivo")
+    preset = preset or default_preset_name(phantom.kind)
     depth = get_preset(preset).depth_m
     geometry = geometry or ImageGeometry(depth_m=depth, rows=128, cols=128)
     sim = BModeSimulator(phantom, preset, geometry=geometry, seed=seed)
@@ -124,7 +125,7 @@ def bench_fine_search(score, phantom_name: str = "vessel_seen", strategies=("gri
     from sonographer.planning.metrics import phantom_errors
 
     phantom = get_phantom(phantom_name)
-    preset = "vascular" if phantom.kind == "vessel" else "exvivo"
+    preset = default_preset_name(phantom.kind)
     geometry = geometry or ImageGeometry(depth_m=get_preset(preset).depth_m, rows=128, cols=128)
     sim = BModeSimulator(phantom, preset, geometry=geometry, seed=seed)
     truth = probe_vector_from_pose(phantom.target_pose_Ph())
