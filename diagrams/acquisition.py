@@ -158,7 +158,8 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
         progress=progress, input_size=model_input_size(scorer)))
     reward = builder.AddNamedSystem("reward", RewardSystem(scorer))
     supervisor = builder.AddNamedSystem("supervisor", FineSearchSupervisor(
-        sweep_plan, scenario.fine_search, force, scan.hover_mm * 1e-3, contact_speed_m_s=contact_speed))
+        sweep_plan, scenario.fine_search, force, scan.hover_mm * 1e-3, contact_speed_m_s=contact_speed,
+        n_candidates=scenario.planner.candidates))
 
     c = builder.Connect
     c(station.GetOutputPort("bmode_image"), recorder.GetInputPort("bmode_image"))
@@ -174,6 +175,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
     c(reward.GetOutputPort("reward"), supervisor.GetInputPort("reward"))
     c(planner.GetOutputPort("coarse_ready"), supervisor.GetInputPort("coarse_ready"))
     c(planner.GetOutputPort("coarse_vector"), supervisor.GetInputPort("coarse_vector"))
+    c(planner.GetOutputPort("coarse_candidates"), supervisor.GetInputPort("coarse_candidates"))
     c(station.GetOutputPort("safety_stopped"), supervisor.GetInputPort("safety_stopped"))
     c(supervisor.GetOutputPort("X_WI_desired"), station.GetInputPort("X_WI_desired"))
     c(supervisor.GetOutputPort("contact_force_desired"), station.GetInputPort("contact_force_desired"))
@@ -329,6 +331,8 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         "total_wall_s": wall,
         "realtime_factor": sim_t / wall if wall > 0 else None,
         "final_offset": _offset_report(summary["final_offset"]),
+        "chosen_candidate": summary["chosen_candidate"],
+        "fine_corrections": summary["corrections"],
     }
     if coarse is not None:
         timings = coarse.timings_s
@@ -343,6 +347,14 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
             "coarse_e_r_deg": math.degrees(coarse_errors.rotation_rad),
             "coarse_reward": coarse.reward, "coarse_smoothed_reward": coarse.smoothed_reward,
             "coarse_pose_vector": _vector_report(coarse.vector)})
+        candidates = []
+        for k, (v, sm) in enumerate(zip(coarse.candidate_vectors, coarse.candidate_smoothed)):
+            e = phantom_errors(h.phantom, h.X_WPh, coarse.grid.poses(coarse.candidate_index[k][None])[0]
+                               if coarse.candidate_index is not None else coarse.pose)
+            live = summary["candidates"][k]["live_reward"] if k < len(summary["candidates"]) else None
+            candidates.append({"pose_vector": _vector_report(v), "smoothed_reward": float(sm), "live_reward": live,
+                               "e_d_mm": e.position_m * 1e3, "e_r_deg": math.degrees(e.rotation_rad)})
+        report["coarse_candidates"] = candidates
     return ScanResult(report=report, volume=volume, coarse=coarse, sweep=sweep, video=video,
                       history=summary["history"], X_WI_final=X_WI_final,
                       extra={"diagram": diagram, "simulator": simulator, "handles": h})
@@ -444,7 +456,8 @@ def scan_trial(settings: ScanTrialSettings, spec) -> dict[str, Any]:
                      max_sim_time_s=settings.max_sim_time_s)
     r = result.report
     keys = ("status", "failure", "e_d_mm", "e_r_deg", "e_3d_mm", "coarse_e_d_mm", "coarse_e_r_deg", "max_force_N",
-            "fine_moves", "n_coarse_images", "coarse_plan_s", "sim_time_s", "total_wall_s")
+            "fine_moves", "n_coarse_images", "coarse_plan_s", "sim_time_s", "total_wall_s", "chosen_candidate",
+            "coarse_candidates", "fine_corrections")
     out = {k: r.get(k) for k in keys}
     if r["status"] != "done":
         out["error"] = f"scan failed: {r['failure']}"

@@ -55,6 +55,8 @@ class CoarsePlannerSystem(LeafSystem):
         - coarse_ready    # (1,) 0 = waiting, 1 = planned, -1 = planning failed
         - coarse_vector   # (6,) pose vector (x, y, z, rx, ry, rz) of the coarse pose, m and rad
         - coarse_result   # abstract CoarseResult (None until ready): grid, reward fields, timings
+        - coarse_candidates  # (6 k,) k = planner.candidates pose vectors to check live, best first
+                             # (rows of NaN where fewer; zeros until ready)
 
     Args:
         score: ``uint8 (B, rows, cols) -> rewards (B,)`` (``RewardScorer.score``).
@@ -89,6 +91,8 @@ class CoarsePlannerSystem(LeafSystem):
                                      lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._ready).get_value()[0]),
                                      prerequisites_of_calc=ready_ticket)
         self.DeclareVectorOutputPort("coarse_vector", 6, self._calc_vector, prerequisites_of_calc=ready_ticket)
+        self.DeclareVectorOutputPort("coarse_candidates", 6 * planner.candidates, self._calc_candidates,
+                                     prerequisites_of_calc=ready_ticket)
         self.DeclareAbstractOutputPort("coarse_result", lambda: AbstractValue.Make(None),
                                        lambda c, o: o.set_value(c.get_abstract_state(self._box).get_value().result),
                                        prerequisites_of_calc=ready_ticket)
@@ -118,6 +122,15 @@ class CoarsePlannerSystem(LeafSystem):
     def _calc_vector(self, context, output) -> None:
         box: _PlanBox = context.get_abstract_state(self._box).get_value()
         output.SetFromVector(box.result.vector if box.result is not None else np.zeros(6))
+
+    def _calc_candidates(self, context, output) -> None:
+        box: _PlanBox = context.get_abstract_state(self._box).get_value()
+        out = np.zeros((self._planner.candidates, 6))
+        if box.result is not None:
+            out[:] = np.nan
+            vectors = box.result.candidate_vectors[:self._planner.candidates]
+            out[:len(vectors)] = vectors
+        output.SetFromVector(out.reshape(-1))
 
     def result(self, root_context) -> tuple[object, CoarseResult | None, float, str | None]:
         """(volume, CoarseResult, compounding seconds, error) in a root or own context."""

@@ -6,9 +6,16 @@ It drives the station's ``X_WI_desired`` / ``contact_force_desired`` through the
    ``record`` is 1 on the sweep lines.
 2. ``plan``: raises ``plan_request`` and waits for the coarse planner's ``coarse_ready``.
 3. ``approach``: lifts the probe, moves above the coarse pose, descends and presses with the
-   contact force (pose mode in the air, force mode from a few millimetres above the surface).
+   contact force (pose mode in the air, force mode from a few millimetres above the surface).  With
+   ``n_candidates > 1`` it then checks the coarse planner's other candidates the same way (lift,
+   travel, descend, press, settle, read the live reward), and returns to the one with the best live
+   reward, which becomes the centre of the search.  Each check after the first and the return count
+   as moves (``fine_moves``).
 4. ``search``: asks the fine-search strategy for the next offset, moves there in contact, waits
-   ``settle_s``, reads the live image's ``reward`` and tells the strategy; repeats until it is done.
+   ``settle_s``; while the measured face centre is more than ``correct_tol_mm`` from the target
+   across z_I (a tilted probe is pushed sideways by its own normal force), shifts the command by the
+   error and settles again (at most ``max_corrections`` times, the shift kept for the next pose);
+   then reads the live image's ``reward`` and tells the strategy; repeats until it is done.
 5. ``finish``: moves to the best pose found and settles; then ``done``.  A latched safety stop of the
    station ends the run in ``failed``.
 
@@ -40,6 +47,7 @@ SWEEP, PLAN, APPROACH, SEARCH, FINISH, DONE, FAILED = range(len(PHASES))
 _PHASE, _T_PHASE, _T_MOVE_END, _VERSION, _N_MOVES, _BEST = range(6)
 _STATE_SIZE = 6
 _STANDOFF_M = 0.003
+_MAX_CORRECTION_M = 0.010
 
 
 def _move_time(X_a: np.ndarray, X_b: np.ndarray, speed_m_s: float, turn_rad_s: float,
@@ -210,6 +218,15 @@ class _Box:
         self.pending_offset: np.ndarray | None = None
         self.history: list[dict] = []
         self.final_offset: np.ndarray | None = None
+        self.candidates: list[np.ndarray] = []
+        self.candidate_k = 0
+        self.candidate_rewards: list[float] = []
+        self.candidates_done = False
+        self.extra_moves = 0
+        self.goal: np.ndarray | None = None          # face pose the current move aims at (4, 4), W
+        self.correction = np.zeros(3)                # command shift across z_I, W, metres
+        self.n_corrections = 0                       # corrections made at the current goal
+        self.total_corrections = 0
 
     def __deepcopy__(self, memo) -> "_Box":
         if self.search is not None:
@@ -217,6 +234,11 @@ class _Box:
         out = _Box()
         out.coarse_vector, out.approach, out.move = self.coarse_vector, self.approach, self.move
         out.history = list(self.history)
+        out.candidates, out.candidate_k = list(self.candidates), self.candidate_k
+        out.candidate_rewards, out.candidates_done = list(self.candidate_rewards), self.candidates_done
+        out.extra_moves = self.extra_moves
+        out.goal, out.correction = self.goal, self.correction.copy()
+        out.n_corrections, out.total_corrections = self.n_corrections, self.total_corrections
         return out
 
 
@@ -232,6 +254,7 @@ class FineSearchSupervisor(LeafSystem):
         - reward            # (1,) reward of the current live B-mode image
         - coarse_ready      # (1,) from CoarsePlannerSystem
         - coarse_vector     # (6,) coarse pose vector (x, y, z, rx, ry, rz)
+        - coarse_candidates # (6 n_candidates,) candidate pose vectors, best first (NaN rows unused)
         - safety_stopped    # (1,) from the station
         output_ports:
         - X_WI_desired            # abstract RigidTransform
@@ -248,12 +271,17 @@ class FineSearchSupervisor(LeafSystem):
         hover_m: travel height above the surface, m.
         period_s: supervisor period, s.
         contact_speed_m_s: speed of the last 10 mm of each descent (the station's guarded speed).
+        n_candidates: coarse candidates to check with the live probe before the search (1: only the
+            coarse pose, as in the paper).
     """
 
     def __init__(self, sweep_plan: ProbeCommandPlan, fine: FineSearchConfig, force_N: float, hover_m: float,
-                 period_s: float = 0.01, contact_speed_m_s: float = 0.006):
+                 period_s: float = 0.01, contact_speed_m_s: float = 0.006, n_candidates: int = 1):
         super().__init__()
         fine.validate()
+        if n_candidates < 1:
+            raise ValueError(f"n_candidates must be at least 1, got {n_candidates}")
+        self._n_candidates = int(n_candidates)
         self._sweep, self._fine, self._force, self._hover = sweep_plan, fine, float(force_N), float(hover_m)
         self._contact_speed = float(contact_speed_m_s)
         self._speed = fine.move_speed_mm_s * 1e-3
@@ -263,6 +291,7 @@ class FineSearchSupervisor(LeafSystem):
         self.DeclareVectorInputPort("reward", 1)
         self.DeclareVectorInputPort("coarse_ready", 1)
         self.DeclareVectorInputPort("coarse_vector", 6)
+        self.DeclareVectorInputPort("coarse_candidates", 6 * self._n_candidates)
         self.DeclareVectorInputPort("safety_stopped", 1)
         initial = np.zeros(_STATE_SIZE)
         initial[_BEST] = -np.inf
@@ -289,15 +318,86 @@ class FineSearchSupervisor(LeafSystem):
         return context.get_abstract_state(self._box).get_value()
 
     def _target(self, box: _Box, offset: np.ndarray) -> np.ndarray:
+        """Sets the goal to the search offset's pose and returns its command (see :meth:`_goal_command`)."""
+        box.goal = offset_pose(box.coarse_vector, offset)
+        box.n_corrections = 0
+        return self._goal_command(box)
+
+    @staticmethod
+    def _goal_command(box: _Box) -> np.ndarray:
         # Commanded with the face's lowest corner 3 mm above the surface like the approach's last knot: in
         # force mode the position along z_I is free, and a jump there would enter the velocity feedforward.
-        X = offset_pose(box.coarse_vector, offset)
-        return _along_axis(X, -face_standoff(X, _STANDOFF_M))
+        # Shifted by the correction across z_I (see _needs_correction).
+        X = _along_axis(box.goal, -face_standoff(box.goal, _STANDOFF_M))
+        X[:3, 3] += box.correction
+        return X
+
+    def _needs_correction(self, context, box: _Box) -> bool:
+        """After settling at ``box.goal``: when the measured face centre is more than ``correct_tol_mm``
+        from the goal across the force axis z_I, adds that error to the command's correction and returns
+        True (the caller moves to the corrected command and settles again).  In force mode a tilted
+        probe's normal force has a component across z_I that the pose stiffness resists only by
+        deflecting (F sin(rx) / K: ~3 mm at 30 deg, 5 N, 1000 N/m), so the imaging plane otherwise sits
+        millimetres from where the search believes it is."""
+        if box.goal is None or box.n_corrections >= self._fine.max_corrections:
+            return False
+        p_meas = self.GetInputPort("X_WI").Eval(context).translation()
+        e = box.goal[:3, 3] - p_meas
+        z = box.goal[:3, 2]
+        e_perp = e - float(e @ z) * z
+        if float(np.linalg.norm(e_perp)) <= self._fine.correct_tol_mm * 1e-3:
+            return False
+        correction = box.correction + e_perp
+        if float(np.linalg.norm(correction)) > _MAX_CORRECTION_M:  # not a deflection: leave it
+            return False
+        box.correction = correction
+        box.n_corrections += 1
+        box.total_corrections += 1
+        return True
 
     def _start_move(self, box: _Box, s: np.ndarray, t: float, X_to: np.ndarray) -> None:
         X_from = box.move.X_WI[-1] if box.move is not None else box.approach.X_WI[-1]
         box.move = smooth_move_plan(X_from, X_to, t, self._force, self._speed, self._turn)
         s[_T_MOVE_END] = box.move.end_time_s
+
+    def _approach(self, box: _Box, X_from: np.ndarray, vector: np.ndarray) -> None:
+        X = offset_pose(vector, np.zeros(4))
+        box.goal, box.correction, box.n_corrections = X, np.zeros(3), 0
+        box.approach = make_approach_plan(X_from, X, self._force, self._hover,
+                                          standoff_m=face_standoff(X, _STANDOFF_M),
+                                          contact_speed_m_s=self._contact_speed)
+
+    def _check_candidate(self, context, box: _Box, s: np.ndarray, t: float) -> None:
+        """At candidate ``box.candidate_k`` (pressed and settled): correct the position (see
+        :meth:`_needs_correction`), or log its live reward and go on to the next candidate, or return to
+        the best one and end the checks."""
+        if self._needs_correction(context, box):
+            tau = t - s[_T_PHASE]
+            box.approach = smooth_move_plan(box.approach.X_WI[-1], self._goal_command(box), tau, self._force,
+                                            self._speed, self._turn)
+            return
+        reward = float(self.GetInputPort("reward").Eval(context)[0])
+        box.candidate_rewards.append(reward)
+        box.history.append({"time_s": t, "offset": np.zeros(4), "reward": reward, "candidate": box.candidate_k,
+                            "vector": box.candidates[box.candidate_k].copy(),
+                            "X_WI": self.GetInputPort("X_WI").Eval(context).GetAsMatrix4(),
+                            "contact_force_N": float(self.GetInputPort("contact_force").Eval(context)[0])})
+        X_here = box.approach.X_WI[-1]
+        if box.candidate_k + 1 < len(box.candidates):
+            box.candidate_k += 1
+            box.extra_moves += 1
+            self._approach(box, X_here, box.candidates[box.candidate_k])
+        else:
+            best = int(np.argmax(box.candidate_rewards))
+            box.coarse_vector = box.candidates[best]
+            box.candidates_done = True
+            if best != box.candidate_k:
+                box.extra_moves += 1
+                self._approach(box, X_here, box.coarse_vector)
+            else:  # already there: start the search now
+                box.approach = ProbeCommandPlan(np.array([0.0]), X_here[None], np.array([self._force]), ["press"])
+        s[_N_MOVES] = box.extra_moves
+        s[_T_PHASE] = t
 
     # --- the state machine ---------------------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
@@ -319,26 +419,36 @@ class FineSearchSupervisor(LeafSystem):
                 s[_PHASE], s[_T_PHASE], changed = FAILED, t, True
             elif ready > 0.5:
                 box.coarse_vector = mirror_to_band(self.GetInputPort("coarse_vector").Eval(context))
-                X_coarse = offset_pose(box.coarse_vector, np.zeros(4))
-                box.approach = make_approach_plan(self._sweep.X_WI[-1], X_coarse, self._force, self._hover,
-                                                  standoff_m=face_standoff(X_coarse, _STANDOFF_M),
-                                                  contact_speed_m_s=self._contact_speed)
+                box.candidates = [box.coarse_vector]
+                if self._n_candidates > 1:
+                    rows = self.GetInputPort("coarse_candidates").Eval(context).reshape(-1, 6)
+                    box.candidates += [mirror_to_band(r) for r in rows[1:] if np.all(np.isfinite(r))]
+                box.candidates_done = len(box.candidates) == 1
+                self._approach(box, self._sweep.X_WI[-1], box.coarse_vector)
                 s[_PHASE], s[_T_PHASE], changed = APPROACH, t, True
         elif phase == APPROACH:
-            if t >= s[_T_PHASE] + box.approach.end_time_s:
+            if not box.candidates_done:
+                if t >= s[_T_PHASE] + box.approach.end_time_s + self._fine.settle_s:
+                    self._check_candidate(context, box, s, t)
+                    changed = True
+            elif t >= s[_T_PHASE] + box.approach.end_time_s:
                 box.search = FineSearch(self._fine)
                 box.pending_offset = box.search.ask()
                 self._start_move(box, s, t, self._target(box, box.pending_offset))
                 s[_PHASE], s[_T_PHASE], changed = SEARCH, t, True
         elif phase == SEARCH:
-            if t >= s[_T_MOVE_END] + self._fine.settle_s:
+            if t >= s[_T_MOVE_END] + self._fine.settle_s and self._needs_correction(context, box):
+                self._start_move(box, s, t, self._goal_command(box))
+                changed = True
+            elif t >= s[_T_MOVE_END] + self._fine.settle_s:
                 reward = float(self.GetInputPort("reward").Eval(context)[0])
                 X_meas = self.GetInputPort("X_WI").Eval(context).GetAsMatrix4()
                 box.search.tell(reward)
                 box.history.append({"time_s": t, "offset": box.pending_offset.copy(), "reward": reward,
-                                    "X_WI": X_meas,
+                                    "X_WI": X_meas, "corrections": box.n_corrections,
+                                    "correction_m": box.correction.copy(),
                                     "contact_force_N": float(self.GetInputPort("contact_force").Eval(context)[0])})
-                s[_N_MOVES] = box.search.n_moves
+                s[_N_MOVES] = box.search.n_moves + box.extra_moves
                 s[_BEST] = box.search.best_reward
                 box.pending_offset = box.search.ask()
                 if box.pending_offset is None:
@@ -349,7 +459,10 @@ class FineSearchSupervisor(LeafSystem):
                     self._start_move(box, s, t, self._target(box, box.pending_offset))
                 changed = True
         elif phase == FINISH:
-            if t >= s[_T_MOVE_END] + self._fine.settle_s:
+            if t >= s[_T_MOVE_END] + self._fine.settle_s and self._needs_correction(context, box):
+                self._start_move(box, s, t, self._goal_command(box))
+                changed = True
+            elif t >= s[_T_MOVE_END] + self._fine.settle_s:
                 s[_PHASE], s[_T_PHASE], changed = DONE, t, True
         if changed:
             s[_VERSION] += 1
@@ -396,4 +509,9 @@ class FineSearchSupervisor(LeafSystem):
                 "coarse_vector": None if box.coarse_vector is None else box.coarse_vector.copy(),
                 "final_offset": None if box.final_offset is None else box.final_offset.copy(),
                 "final_pose_desired": None if box.move is None else box.move.X_WI[-1].copy(),
+                "candidates": [{"vector": v.copy(), "live_reward": (box.candidate_rewards[k]
+                                                                     if k < len(box.candidate_rewards) else None)}
+                               for k, v in enumerate(box.candidates)],
+                "corrections": box.total_corrections,
+                "chosen_candidate": (int(np.argmax(box.candidate_rewards)) if box.candidate_rewards else 0),
                 "history": list(box.history)}

@@ -80,7 +80,8 @@ def test_reward_model_for_another_image_size_is_refused():
 
 def _pinned(report):
     keys = ("status", "sweep_frames", "n_coarse_images", "fine_moves", "sim_time_s", "e_d_mm", "e_r_deg",
-            "coarse_e_d_mm", "coarse_e_r_deg", "max_force_N", "fine_best_reward")
+            "coarse_e_d_mm", "coarse_e_r_deg", "max_force_N", "fine_best_reward", "chosen_candidate",
+            "fine_corrections")
     out = {k: report[k] for k in keys}
     out["coarse_pose_vector"] = report["coarse_pose_vector"]
     out["final_offset"] = report["final_offset"]
@@ -96,14 +97,18 @@ def test_short_scan_regression():
     assert r["status"] == "done", r["failure"]
     assert r["max_force_N"] < 25.0
     assert r["safety_stopped"] is False
-    assert r["fine_moves"] == 10
+    # Ten search moves plus the live checks of the other coarse candidates (R_x bands {0}, {10} deg:
+    # one more) and the return to the chosen one when it was not the last checked.
+    n_cand = len(r["coarse_candidates"])
+    assert n_cand == 2
+    assert r["fine_moves"] == 10 + (n_cand - 1) + (r["chosen_candidate"] != n_cand - 1)
     got = json.loads(json.dumps(_pinned(r), default=float))
     if os.environ.get("SONOGRAPHER_REGENERATE_BASELINES") or not BASELINE.exists():
         BASELINE.parent.mkdir(exist_ok=True)
         BASELINE.write_text(json.dumps(got, indent=1) + "\n")
         pytest.skip(f"baseline written to {BASELINE}")
     want = json.loads(BASELINE.read_text())
-    for key in ("status", "sweep_frames", "n_coarse_images", "fine_moves"):
+    for key in ("status", "sweep_frames", "n_coarse_images", "fine_moves", "chosen_candidate"):
         assert got[key] == want[key], key
     for key, tol in (("sim_time_s", 1e-6), ("e_d_mm", 0.05), ("e_r_deg", 0.05), ("coarse_e_d_mm", 1e-6),
                      ("coarse_e_r_deg", 1e-6), ("max_force_N", 0.1), ("fine_best_reward", 5e-3)):
@@ -141,7 +146,8 @@ def test_experiment_trial_on_a_rotated_phantom(tmp_path):
     rows = run_trials([spec], __import__("functools").partial(acquisition.scan_trial, settings), progress=False)
     row = rows[0]
     assert row["error"] is None, row["error"]
-    assert row["status"] == "done" and row["fine_moves"] == 6
+    n_cand = len(row["coarse_candidates"])
+    assert row["status"] == "done" and row["fine_moves"] == 6 + (n_cand - 1) + (row["chosen_candidate"] != n_cand - 1)
     assert row["max_force_N"] < 25.0
     # The region rotates with the phantom: the planned plane still lies along the (rotated) vessel.
     assert row["e_r_deg"] < 10.0 and row["e_d_mm"] < 5.0

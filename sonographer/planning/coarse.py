@@ -234,6 +234,8 @@ class CoarseResult:
         timings_s: wall times: ``grid``, ``slice``, ``score``, ``smooth``, ``total`` (slice/score are 0
             when the reward function does not report them).
         slice_shape: rows x cols the virtual images were sliced at (None: not by slicing).
+        candidate_index: (k, 4) grid indices of the candidates for the live check
+            (:func:`tilt_band_candidates`), best first; row 0 is ``index``.
     """
 
     pose: np.ndarray
@@ -247,6 +249,21 @@ class CoarseResult:
     n_images: int
     timings_s: dict[str, float]
     slice_shape: tuple[int, int] | None = None
+    candidate_index: np.ndarray | None = None
+
+    @property
+    def candidate_vectors(self) -> np.ndarray:
+        """Pose vectors (k, 6) of the live-check candidates, best first (just the coarse pose if none)."""
+        if self.candidate_index is None or len(self.candidate_index) == 0:
+            return self.vector[None].copy()
+        return self.grid.vectors(self.candidate_index)
+
+    @property
+    def candidate_smoothed(self) -> np.ndarray:
+        """Smoothed rewards (k,) of the live-check candidates."""
+        if self.candidate_index is None or len(self.candidate_index) == 0:
+            return np.array([self.smoothed_reward])
+        return self.smoothed[tuple(np.asarray(self.candidate_index).T)]
 
     def top_candidates(self, k: int = 200) -> tuple[np.ndarray, np.ndarray]:
         """The ``k`` valid poses with the best smoothed reward: (k, 4, 4) poses and (k,) smoothed rewards."""
@@ -254,6 +271,42 @@ class CoarseResult:
         values = self.smoothed[tuple(idx.T)]
         order = np.argsort(-values, kind="stable")[:k]
         return self.grid.poses(idx[order]), values[order]
+
+
+def tilt_band_candidates(grid: PoseGrid, smoothed: np.ndarray, k: int, band_rad: float) -> np.ndarray:
+    """Grid indices (n, 4), n <= k, of the best smoothed cell of each R_x tilt band, best first.
+
+    The bands split ``|rx|`` into intervals of width ``band_rad`` centred on 0, ``band_rad``,
+    ``2 band_rad``, ... (band ``floor(|rx| / band_rad + 1/2)``; with 5 degree steps and 10 degree bands:
+    {0}, {5, 10}, {15, 20}, {25, 30} degrees).  Why: planes through an elongated organ's long axis look
+    alike whatever their tilt about it, so a reward of the image scores them alike, and the moving
+    window prefers the tilted ones (a tilted plane still cuts the axis after a sideways shift, a
+    vertical one misses it); measured on kidney_seen and heart_seen, the best smoothed cell grew with
+    ``|rx|`` from 0.35 / 0.65 at 0 to 0.39 / 0.92 at 25-30 degrees, 8-16 mm and 25-33 degrees from the
+    standard pose, while the best cell at ``rx = 0`` was within 0.7 / 3.2 mm and 0 degrees.  Checking one
+    candidate per band with the live probe lets the live image decide.  The first row is the overall
+    best smoothed cell (the paper's coarse pose).
+
+    Args:
+        grid: the candidate grid.
+        smoothed: (nx, ny, nrz, nrx) smoothed reward, NaN at invalid cells.
+        k: at most this many candidates (>= 1).
+        band_rad: band width in |rx|, radians (> 0).
+    """
+    if k < 1 or not band_rad > 0:
+        raise SonographerError(f"tilt_band_candidates needs k >= 1 and band_rad > 0, got {k}, {band_rad}")
+    bands = np.floor(np.abs(grid.rxs) / band_rad + 0.5 + 1e-9).astype(int)
+    best: list[tuple[float, np.ndarray]] = []
+    for b in np.unique(bands):
+        sub = np.where(grid.valid[..., bands == b], smoothed[..., bands == b], -np.inf)
+        if not np.isfinite(sub).any():
+            continue
+        flat = int(np.argmax(sub))
+        i = np.array(np.unravel_index(flat, sub.shape))
+        i[3] = np.flatnonzero(bands == b)[i[3]]
+        best.append((float(sub.reshape(-1)[flat]), i))
+    best.sort(key=lambda item: -item[0])
+    return np.array([i for _, i in best[:k]], dtype=int).reshape(-1, 4)
 
 
 def check_image_shape(model_shape: tuple[int, int], rows: int, cols: int, source: str = "the live images") -> None:
@@ -371,6 +424,9 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
     smoothed = smooth_reward_field(rewards, grid.valid, tuple(config.window), _rz_wraps(grid, config))
     best_flat = int(np.nanargmax(smoothed))
     best = np.array(np.unravel_index(best_flat, grid.shape))
+    candidates = tilt_band_candidates(grid, smoothed, config.candidates, np.radians(config.candidate_rx_band_deg))
+    if not np.array_equal(candidates[0], best):  # equal smoothed values: keep nanargmax's cell first
+        candidates = np.vstack([best[None], candidates[~np.all(candidates == best, axis=1)]])[:config.candidates]
     t_end = time.perf_counter()
     timings = {"grid": t_grid, "slice": float(getattr(reward_fn, "slice_s", 0.0)),
                "score": float(getattr(reward_fn, "score_s", 0.0)), "smooth": t_end - t_eval,
@@ -378,7 +434,7 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
     return CoarseResult(pose=grid.poses(best[None])[0], vector=grid.vectors(best[None])[0], index=best,
                         reward=float(rewards[tuple(best)]), smoothed_reward=float(smoothed[tuple(best)]),
                         grid=grid, rewards=rewards, smoothed=smoothed, n_images=int(len(idx)),
-                        timings_s=timings)
+                        timings_s=timings, candidate_index=candidates)
 
 
 def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray], geometry: ImageGeometry,

@@ -79,6 +79,13 @@ class CoarsePlannerConfig:
         slice_oversample: slice virtual images at this many pixels per network input pixel (each axis)
             and repeat them up to the model's image size, when the network resizes its input (the
             network area-averages anyway; 0 = always slice at the model's full image size).
+        candidates: how many coarse candidates the fine-search supervisor checks with the live probe
+            before its local search (1 = the paper: only the best smoothed pose).  The candidates are
+            the best smoothed pose of each R_x tilt band (:func:`sonographer.planning.coarse.
+            tilt_band_candidates`), best first: the organ reward models score planes through the
+            organ's long axis alike whatever their tilt, and the smoothing window favours tilted ones.
+        candidate_rx_band_deg: width of those tilt bands in |R_x|, degrees (bands centred on 0, 10,
+            20, ... degrees).
     """
 
     xy_step_mm: float = 3.0
@@ -94,6 +101,8 @@ class CoarsePlannerConfig:
     margin_mm: float = 0.0
     full_image: bool = True
     slice_oversample: int = 2
+    candidates: int = 4
+    candidate_rx_band_deg: float = 10.0
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for impossible values."""
@@ -109,6 +118,10 @@ class CoarsePlannerConfig:
             raise ConfigError("planner margin_mm must be >= 0")
         if self.slice_oversample < 0:
             raise ConfigError("planner slice_oversample must be >= 0")
+        if self.candidates < 1:
+            raise ConfigError(f"planner candidates must be at least 1, got {self.candidates}")
+        if not self.candidate_rx_band_deg > 0:
+            raise ConfigError(f"planner candidate_rx_band_deg must be positive, got {self.candidate_rx_band_deg}")
 
 
 @dataclass
@@ -131,6 +144,13 @@ class FineSearchConfig:
         turn_speed_deg_s: peak turning speed between search poses, deg/s (faster turns of a tilted probe
             in contact lost contact and then slammed into the 25 N stop in the yawed-phantom trials).
         settle_s: wait after each move before the image is scored, s.
+        correct_tol_mm: after a move has settled, a probe-face centre further than this from the
+            target across the force axis z_I is corrected: the command is shifted by the measured error
+            and the probe settles again (the normal force of a tilted probe pushes it sideways through
+            the pose stiffness: about 3 mm at a 30 degree tilt and 5 N, which moved the imaging plane by
+            as much across the vessel), mm.
+        max_corrections: at most this many corrections per pose (0 = no correction); the correction is
+            kept for the next pose of the same search.
     """
 
     strategy: str = "pattern"
@@ -146,6 +166,8 @@ class FineSearchConfig:
     move_speed_mm_s: float = 10.0
     turn_speed_deg_s: float = 5.0
     settle_s: float = 0.4
+    correct_tol_mm: float = 0.4
+    max_corrections: int = 3
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for an unknown strategy or non-positive sizes."""
@@ -161,6 +183,10 @@ class FineSearchConfig:
             raise ConfigError(f"fine_search.max_moves must be >= 0, got {self.max_moves}")
         if self.settle_s < 0:
             raise ConfigError(f"fine_search.settle_s must be >= 0, got {self.settle_s}")
+        if not self.correct_tol_mm > 0:
+            raise ConfigError(f"fine_search.correct_tol_mm must be positive, got {self.correct_tol_mm}")
+        if self.max_corrections < 0:
+            raise ConfigError(f"fine_search.max_corrections must be >= 0, got {self.max_corrections}")
 
     def scale(self) -> np.ndarray:
         """(4,) SI size of one unit of the normalised search space (one grid step): m, m, rad, rad."""
