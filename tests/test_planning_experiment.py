@@ -112,3 +112,49 @@ def test_local_ray_instance_gives_the_serial_results():
     on_ray = run_trials(specs, closed_form_trial, ray_address="local", progress=False)
     strip = lambda rows: [{k: v for k, v in r.items() if k != "trial_wall_s"} for r in rows]
     assert strip(on_ray) == strip(serial)
+
+
+def test_trials_run_trial_major_and_stream_results():
+    config = ExperimentConfig(anatomies=["vessel", "kidney"], rotations_deg=[0, 90], trials=3, seed=2)
+    specs = make_trials(config)
+    seen = []
+    results = run_trials(specs, closed_form_trial, progress=False, on_result=seen.append)
+    # Every group's trial 0 runs before any trial 1 (an experiment stopped early has every group) ...
+    assert [r["trial"] for r in seen] == [0] * 4 + [1] * 4 + [2] * 4
+    assert [(r["anatomy"], r["phantom_yaw_deg"]) for r in seen[:4]] == [("vessel", 0), ("vessel", 90),
+                                                                        ("kidney", 0), ("kidney", 90)]
+    # ... while the returned list stays in spec order with each spec's own seed, whatever the run order.
+    assert [r["seed"] for r in results] == [s.seed for s in specs]
+    assert sorted(map(id, seen)) == sorted(map(id, results))
+    serial_in_spec_order = [closed_form_trial(s)["e_d_mm"] for s in specs]
+    np.testing.assert_allclose([r["e_d_mm"] for r in results], serial_in_spec_order)
+
+
+def test_report_from_partial_file(tmp_path, capsys):
+    import json
+
+    from sonographer.cli import main
+    from sonographer.cli.experiment import experiment_from_partial
+
+    config = ExperimentConfig(anatomies=["vessel_seen", "kidney_seen"], rotations_deg=[0, 30], trials=2, seed=1)
+    specs = make_trials(config)
+    partial = tmp_path / "e.partial.jsonl"
+    done = run_trials(specs[:3], closed_form_trial, progress=False)  # stopped after three trials
+    partial.write_text("".join(json.dumps(r) + "\n" for r in done[::-1]))
+    out = experiment_from_partial(partial, config)
+    assert [r["seed"] for r in out["trials"]] == [s.seed for s in specs[:3]]  # back in spec order
+    assert out["summary"]["overall"]["n"] == 3
+    assert out["summary"]["anatomies"]["vessel_seen"]["rotations"]["0"]["n"] == 2
+    # Through the CLI: the report and the figure, nothing run.
+    report = tmp_path / "e.json"
+    assert main(["experiment", "--anatomies", "vessel_seen", "kidney_seen", "--rotations", "0", "30",
+                 "--trials", "2", "--report", str(report), "--from-partial"]) == 0
+    written = json.loads(report.read_text())
+    assert written["from_partial"] and written["summary"]["overall"]["n"] == 3
+    assert report.with_suffix(".png").is_file()
+    # A missing or broken file is a one-line error.
+    assert main(["experiment", "--report", str(tmp_path / "x.json"), "--from-partial"]) == 2
+    assert "not found" in capsys.readouterr().err
+    partial.write_text("{not json\n")
+    assert main(["experiment", "--report", str(report), "--from-partial"]) == 2
+    assert "line 1: not JSON" in capsys.readouterr().err

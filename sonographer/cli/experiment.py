@@ -5,11 +5,17 @@ Examples::
     sonographer experiment --trials 1 --rotations 0 --anatomies vessel_seen       # one quick trial
     sonographer experiment --trials 5 --processes 2 --report exp.json --plot exp.png
     sonographer experiment --trials 10 --ray auto                                  # on a Ray cluster
+    sonographer experiment --trials 5 --report exp.json --from-partial             # report what finished
+
+Each finished trial is appended to ``--partial`` (default: the report's name with ``.partial.jsonl``)
+as it arrives, so an experiment stopped early keeps its trials; ``--from-partial`` writes the report
+and the figure from that file without running anything (trials run trial 0 of every group first).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
 
@@ -38,6 +44,10 @@ def register(subparsers) -> None:
                         help="a trial not finished after this much simulated time fails (default 900)")
     parser.add_argument("--report", default="experiment.json", help="JSON report (default experiment.json)")
     parser.add_argument("--plot", default=None, metavar="PNG", help="error figure (default: next to the report)")
+    parser.add_argument("--partial", default=None, metavar="JSONL",
+                        help="append each finished trial here as one JSON line (default: REPORT.partial.jsonl)")
+    parser.add_argument("--from-partial", action="store_true",
+                        help="do not run: write the report and figure from the trials in --partial")
     parser.set_defaults(func=run_experiment_command)
 
 
@@ -69,7 +79,19 @@ def run_experiment_command(args: argparse.Namespace) -> int:
                               seed=args.seed, processes=args.processes, ray_address=args.ray)
     settings = ScanTrialSettings(scenario=str(args.scenario), models=tuple(models), strategy=args.strategy or "",
                                  max_sim_time_s=args.max_sim_s)
-    out = run_experiment(config, functools.partial(scan_trial, settings), progress=True)
+    partial_path = Path(args.partial) if args.partial else report_path.with_suffix(".partial.jsonl")
+    if args.from_partial:
+        out = experiment_from_partial(partial_path, config)
+    else:
+        partial_path.parent.mkdir(parents=True, exist_ok=True)
+        partial_path.write_text("")
+
+        def append(result: dict) -> None:
+            with partial_path.open("a") as f:
+                f.write(json.dumps(result, default=_jsonable) + "\n")
+
+        out = run_experiment(config, functools.partial(scan_trial, settings), progress=True, on_result=append)
+    out["partial"] = str(partial_path)
     out["settings"] = {"scenario": settings.scenario, "models": dict(models), "strategy": settings.strategy or None}
     plot_errors(out["trials"], plot_path, title=f"{args.trials} trial(s) per anatomy and rotation")
     out["plot"] = str(plot_path)
@@ -77,6 +99,45 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     print(format_experiment_summary(out["summary"]))
     print(f"experiment: wrote {report_path} and {plot_path}", file=sys.stderr)
     return 0
+
+
+def _jsonable(value):
+    """numpy scalars and arrays in trial results -> JSON."""
+    import numpy as np
+
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def experiment_from_partial(path, config) -> dict:
+    """The experiment report (``config``, ``summary``, ``trials``) from a ``--partial`` JSON-lines file.
+
+    Raises:
+        DataError: a missing, empty or unreadable file.
+    """
+    from pathlib import Path
+
+    from sonographer.errors import DataError
+    from sonographer.planning.experiment import summarize
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"--from-partial: {path} not found (run the experiment first, or pass --partial)")
+    try:
+        trials = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    except json.JSONDecodeError as error:
+        raise DataError(f"--from-partial: {path} line {error.lineno}: not JSON ({error.msg})") from None
+    if not trials:
+        raise DataError(f"--from-partial: {path} holds no finished trial")
+    rank = {name: k for k, name in enumerate(config.anatomies)}
+    trials.sort(key=lambda r: (rank.get(r["anatomy"], len(rank)), r["phantom_yaw_deg"], r["trial"]))
+    from dataclasses import asdict
+
+    return {"config": asdict(config), "summary": summarize(trials, config), "trials": trials, "wall_s": None,
+            "from_partial": True}
 
 
 def _ms(stats: dict, unit: str) -> str:

@@ -135,30 +135,49 @@ def _pool_worker(args: tuple[Callable[[TrialSpec], dict], TrialSpec]) -> dict[st
     return _run_one(*args)
 
 
+def execution_order(specs: list[TrialSpec]) -> list[int]:
+    """Indices of ``specs`` in the order they run: trial 0 of every (anatomy, rotation) group, then
+    trial 1 of every group, ... so that an experiment stopped early still has every group."""
+    return sorted(range(len(specs)), key=lambda n: (specs[n].trial, n))
+
+
 def run_trials(specs: list[TrialSpec], trial_fn: Callable[[TrialSpec], dict], processes: int = 1,
-               ray_address: str | None = None, progress: bool = True) -> list[dict[str, Any]]:
+               ray_address: str | None = None, progress: bool = True,
+               on_result: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
     """Runs every spec with ``trial_fn`` and returns one result dict per spec, in spec order.
 
-    ``trial_fn`` must be a module-level function (it is pickled into the workers).
+    Trials run in :func:`execution_order` (each keeps its own seed and start pose, so results do not
+    depend on the order); ``on_result`` is called with each result as it arrives (e.g. to append it to
+    a file, so that a stopped experiment keeps what finished).  ``trial_fn`` must be a module-level
+    function (it is pickled into the workers).
     """
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(specs), desc="trials", unit="trial")
     results: list[dict[str, Any] | None] = [None] * len(specs)
+    order = execution_order(specs)
     try:
         if ray_address:
             results = _run_on_ray(specs, trial_fn, ray_address, bar)
+            if on_result:
+                for result in results:
+                    on_result(result)
         elif processes <= 1:
-            for n, spec in enumerate(specs):
-                results[n] = _run_one(trial_fn, spec)
+            for n in order:
+                results[n] = _run_one(trial_fn, specs[n])
+                if on_result:
+                    on_result(results[n])
                 if bar:
                     bar.update()
         else:
             ctx = multiprocessing.get_context("spawn")
             with ctx.Pool(processes, initializer=_pool_init) as pool:
-                for n, result in enumerate(pool.imap(_pool_worker, [(trial_fn, s) for s in specs])):
+                stream = pool.imap(_pool_worker, [(trial_fn, specs[n]) for n in order])
+                for n, result in zip(order, stream):
                     results[n] = result
+                    if on_result:
+                        on_result(result)
                     if bar:
                         bar.update()
     finally:
@@ -230,7 +249,8 @@ def summarize(results: list[dict[str, Any]], config: ExperimentConfig) -> dict[s
                "e_d_mm": _stats(np.array([r["e_d_mm"] for r in ok], float)),
                "e_r_deg": _stats(np.array([r["e_r_deg"] for r in ok], float)),
                "max_force_N": max(forces) if forces else None}
-        for key in ("fine_moves", "n_coarse_images", "coarse_plan_s", "trial_wall_s"):
+        for key in ("fine_moves", "n_coarse_images", "coarse_plan_s", "trial_wall_s", "coarse_e_d_mm",
+                    "coarse_e_r_deg", "fine_corrections"):
             vals = [r[key] for r in ok if r.get(key) is not None]
             if vals:
                 out[f"mean_{key}"] = float(np.mean(vals))
@@ -293,10 +313,12 @@ def plot_errors(results: list[dict[str, Any]], path: str | Path, title: str = ""
 
 
 def run_experiment(config: ExperimentConfig, trial_fn: Callable[[TrialSpec], dict],
-                   progress: bool = True) -> dict[str, Any]:
-    """Makes the trials, runs them, summarises; returns ``{"config", "summary", "trials", "wall_s"}``."""
+                   progress: bool = True, on_result: Callable[[dict[str, Any]], None] | None = None
+                   ) -> dict[str, Any]:
+    """Makes the trials, runs them, summarises; returns ``{"config", "summary", "trials", "wall_s"}``.
+    ``on_result``: see :func:`run_trials`."""
     t0 = time.perf_counter()
     specs = make_trials(config)
-    results = run_trials(specs, trial_fn, config.processes, config.ray_address, progress)
+    results = run_trials(specs, trial_fn, config.processes, config.ray_address, progress, on_result)
     return {"config": asdict(config), "summary": summarize(results, config), "trials": results,
             "wall_s": time.perf_counter() - t0}
