@@ -172,7 +172,9 @@ def format_scan_summary(r: dict) -> str:
         f"max force {_fmt(r.get('max_force_N'), '.1f')} N (safety stop {'TRIPPED' if r.get('safety_stopped') else 'not tripped'}); sweep {r.get('sweep_frames')} frames; "
         f"coarse plan {_fmt(r.get('coarse_plan_s'), '.1f')} s over {r.get('n_coarse_images')} images "
         f"({_fmt(r.get('coarse_slice_ms_per_image'), '.2f')} + {_fmt(r.get('coarse_reward_ms_per_image'), '.2f')} ms/image); "
-        f"fine search {r.get('fine_strategy')}: {r.get('fine_moves')} moves",
+        f"fine search {r.get('fine_strategy')}: {r.get('fine_moves')} moves"
+        + (f" (from live-checked candidate {r.get('chosen_candidate')} of {len(r['coarse_candidates'])})"
+           if r.get("coarse_candidates") else ""),
         f"total {_fmt(r.get('total_wall_s'), '.1f')} s wall for {_fmt(r.get('sim_time_s'), '.1f')} s simulated",
     ]
     return "\n".join(lines)
