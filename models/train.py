@@ -56,6 +56,10 @@ class TrainConfig:
         beta_kl: weight of the VAE's KL term (PTR, GPSR pre-training).
         w_rec, w_mi, w_rank: MI-GPSR loss weights.
         mine_hidden: hidden widths of the MINE statistics network.
+        mine_extra: MI-GPSR: codes of this many extra (unpaired, augmented) training images join the 2 B
+            codes of the pairs in the MINE batch and in the MI penalty, so that I_hat(Z_r; Z_d) is
+            estimated on 2 B + mine_extra samples (0: only the pairs' images, the paper's batch).
+        mine_steps: MINE updates of T per model step (each on a new shuffle of the same detached codes).
         pretrain_steps, pretrain_batch: GPSR's VAE pre-training.
         val_every, checkpoint_every: in steps.
         seed: seeds weights, sampling and augmentation.
@@ -77,6 +81,8 @@ class TrainConfig:
     w_mi: float = 0.5
     w_rank: float = 1.0
     mine_hidden: tuple[int, ...] = (64, 64)
+    mine_extra: int = 0
+    mine_steps: int = 1
     pretrain_steps: int = 1500
     pretrain_batch: int = 32
     val_every: int = 250
@@ -88,9 +94,11 @@ class TrainConfig:
         if self.method not in METHODS:
             raise ConfigError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
         self.mine_hidden = tuple(int(v) for v in self.mine_hidden)
-        for name in ("steps", "batch_pairs", "frames_per_demo", "val_every", "checkpoint_every"):
+        for name in ("steps", "batch_pairs", "frames_per_demo", "val_every", "checkpoint_every", "mine_steps"):
             if int(getattr(self, name)) <= 0:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
+        if int(self.mine_extra) < 0:
+            raise ConfigError(f"mine_extra must be at least 0, got {self.mine_extra}")
 
     def to_dict(self) -> dict:
         data = asdict(self)
@@ -163,7 +171,10 @@ class _Learner:
         self.pretrain_optimizer.step()
         return {"vae": float(loss.detach())}
 
-    def step(self, x1: torch.Tensor, x2: torch.Tensor, g: torch.Tensor) -> dict:
+    def step(self, x1: torch.Tensor, x2: torch.Tensor, g: torch.Tensor, extra: torch.Tensor | None = None
+             ) -> dict:
+        """One optimizer step on pairs (x1, x2) with labels g; ``extra`` (M, 1, H, W): MI-GPSR's
+        unpaired images whose codes only join the MINE batch (:attr:`TrainConfig.mine_extra`)."""
         c = self.config
         x1, x2, g = x1.to(self.device), x2.to(self.device), g.to(self.device)
         m = self.model
@@ -181,10 +192,14 @@ class _Learner:
             zr1, zd1 = m.encode(x1)
             zr2, zd2 = m.encode(x2)
             zr, zd = torch.cat([zr1, zr2]), torch.cat([zd1, zd2])
-            mine_loss, mi_batch = self.mine.training_loss(zr.detach(), zd.detach())
-            self.mine_optimizer.zero_grad()
-            mine_loss.backward()
-            self.mine_optimizer.step()
+            if extra is not None and len(extra):
+                zr_x, zd_x = m.encode(extra.to(self.device))
+                zr, zd = torch.cat([zr, zr_x]), torch.cat([zd, zd_x])
+            for _ in range(c.mine_steps):
+                mine_loss, mi_batch = self.mine.training_loss(zr.detach(), zd.detach())
+                self.mine_optimizer.zero_grad()
+                mine_loss.backward()
+                self.mine_optimizer.step()
             # MI is never negative: an estimate below 0 is estimator error, not information to remove.
             mi = self.mine.lower_bound(zr, zd).clamp_min(0.0)
             rec = ((m.reconstruct(zr1, zd1) - x1) ** 2).mean() + ((m.reconstruct(zr2, zd2) - x2) ** 2).mean()
@@ -292,11 +307,16 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
         ev = evaluate_demonstrations(_scorer(learner.model, network, device), val_demos, distance,
                                      config.frames_per_demo)
         rho = ev["spearman"] if math.isfinite(ev["spearman"]) else -1.0
-        history.append({"step": step, "val_spearman": ev["spearman"], "val_last_frame": ev["last_frame_reward"]})
+        entry = {"step": step, "val_spearman": ev["spearman"], "val_last_frame": ev["last_frame_reward"]}
+        # means of the step logs since the last validation (e.g. "mi": the MINE estimate of I(Z_r; Z_d))
+        entry.update({f"train_{k}": float(np.mean(v)) for k, v in window.items()})
+        window.clear()
+        history.append(entry)
         if rho > best:
             best = rho
             best_state = copy.deepcopy(learner.model.state_dict())
 
+    window: dict[str, list[float]] = {}
     start = time.perf_counter() - elapsed
     learner.model.train()
     # GPSR: pre-train the VAE on many images first.
@@ -333,7 +353,12 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
                 elapsed = time.perf_counter() - start
                 checkpoint = write(final=False)
                 return TrainResult(path=out, checkpoint=checkpoint, history=history, seconds=elapsed)
-            logs = learner.step(*sampler.batch(config.batch_pairs))
+            extra = None
+            if config.method == "mi-gpsr" and config.mine_extra:
+                extra = sampler.images(sampler.rng.integers(0, len(sampler.frames), config.mine_extra))
+            logs = learner.step(*sampler.batch(config.batch_pairs), extra=extra)
+            for k, v in logs.items():
+                window.setdefault(k, []).append(v)
             step += 1
             bar.update(1)
             if step % 25 == 0:

@@ -1,5 +1,6 @@
 """Training PTR, GPSR, MI-GPSR on small synthetic demonstrations: learning, seeding, resuming."""
 
+import numpy as np
 import pytest
 import torch
 
@@ -58,3 +59,26 @@ def test_resuming_with_another_architecture_is_refused(demos, tmp_path):
     other = NetworkConfig(image_size=(32, 32), channels=(8, 16, 16), latent_dim=8, reward_hidden=(16,))
     with pytest.raises(SonographerError, match="architecture"):
         train_reward(demos[:3], [], tmp_path / "m.pt", other, config, show_progress=False)
+
+
+def test_mine_extra_images_join_every_mine_batch_and_the_log(demos, tmp_path, monkeypatch):
+    from sonographer.errors import ConfigError
+    from sonographer.models.mine import Mine
+
+    sizes = []
+    original = Mine.training_loss
+
+    def spy(self, x, y, generator=None):
+        sizes.append((x.shape[0], y.shape[0]))
+        return original(self, x, y, generator)
+
+    monkeypatch.setattr(Mine, "training_loss", spy)
+    config = TrainConfig(method="mi-gpsr", steps=4, batch_pairs=6, val_every=2, checkpoint_every=50,
+                         mine_extra=10, mine_steps=3)
+    result = train_reward(demos[:3], demos[3:4], tmp_path / "m.pt", NET, config, show_progress=False)
+    assert sizes == [(2 * 6 + 10, 2 * 6 + 10)] * (4 * 3)  # 3 MINE updates per step on 2 B + 10 codes
+    assert [h["step"] for h in result.history] == [2, 4]
+    assert all(np.isfinite(h["train_mi"]) and h["train_rank"] > 0 for h in result.history)
+    for bad in ({"mine_steps": 0}, {"mine_extra": -1}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            TrainConfig(method="mi-gpsr", **bad)

@@ -34,6 +34,9 @@ def register(subparsers) -> None:
     p.add_argument("--pretrain-steps", type=int, default=None, help="GPSR VAE pre-training steps (default 1500)")
     p.add_argument("--batch-pairs", type=int, default=None, help="image pairs per step (default 16)")
     p.add_argument("--lr", type=float, default=None, help="learning rate (default 5e-4)")
+    p.add_argument("--mine-extra", type=int, default=None,
+                   help="MI-GPSR: extra unpaired images whose codes join each MINE batch (default 0)")
+    p.add_argument("--mine-steps", type=int, default=None, help="MI-GPSR: MINE updates per model step (default 1)")
     p.add_argument("--image-size", type=int, nargs=2, default=None, metavar=("H", "W"),
                    help="network input size, pixels (default 64 64)")
     p.add_argument("--channels", type=int, nargs="+", default=None, help="encoder widths (default 16 32 64 64)")
@@ -99,7 +102,7 @@ def run_train(args) -> int:
         network_kwargs["normalization"] = args.normalization
     network = NetworkConfig(**network_kwargs)
     train_kwargs = {"method": args.method, "seed": args.seed, "device": args.device, "augment": not args.no_augment}
-    for name in ("steps", "pretrain_steps", "batch_pairs", "lr"):
+    for name in ("steps", "pretrain_steps", "batch_pairs", "lr", "mine_extra", "mine_steps"):
         if getattr(args, name) is not None:
             train_kwargs[name] = getattr(args, name)
     config = TrainConfig(**train_kwargs)
