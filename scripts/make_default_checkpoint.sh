@@ -6,18 +6,18 @@
 # 2. Trains MI-GPSR on 6 clean demonstrations per phantom (5 for training, 1 for validation), as the paper.
 # 3. Fits the monotonic reward calibration on the same training demonstrations.
 #
-# Usage: scripts/make_default_checkpoint.sh [DEMOS_DIR] [MODE]   (defaults: runs/demos station)
+# Usage: scripts/make_default_checkpoint.sh [DEMOS_DIR] [MODE]   (defaults: runs/demos_station station)
 # MODE is "station" (the simulated iiwa with the live image synthesizer) or "kinematic" (the B-mode
-# simulator along the commanded trajectory; faster).  The shipped vessel checkpoint was made from station
-# recordings, the heart and kidney ones from kinematic recordings (see docs/reward.md).
+# simulator along the commanded trajectory; faster).  All three shipped checkpoints were made from station
+# recordings (scripts/reward_record_station.sh records the same seen sets, seeds 0, 1, 2; see docs/reward.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi
-DEMOS=${1:-runs/demos}
+DEMOS=${1:-runs/demos_station}
 MODE=${2:-station}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 # The network and training settings of the shipped checkpoints (the same as scripts/reward_experiment.sh).
-TRAIN_FLAGS=(--method mi-gpsr --select 6 --validation 1 --steps 2000 --image-size 32 32 --channels 8 16 32
+TRAIN_FLAGS=(--method mi-gpsr --select 6 --validation 1 --steps 4000 --image-size 64 64 --channels 8 16 32 32
              --pool-rows --normalization standardize --seed 0 --overwrite)
 mkdir -p runs/checkpoints
 seed=0
