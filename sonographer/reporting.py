@@ -19,13 +19,14 @@ import numpy as np
 from sonographer.errors import SonographerError
 
 
-def _to_jsonable(value: Any) -> Any:
+def to_jsonable(value: Any) -> Any:
+    """``value`` with numpy scalars/arrays, tuples and paths made JSON types; NaN and inf become None."""
     if isinstance(value, dict):
-        return {str(k): _to_jsonable(v) for k, v in value.items()}
+        return {str(k): to_jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_to_jsonable(v) for v in value]
+        return [to_jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _to_jsonable(value.tolist())
+        return to_jsonable(value.tolist())
     if isinstance(value, (np.floating, float)):
         value = float(value)
         return value if math.isfinite(value) else None
@@ -61,7 +62,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 
 def write_json_report(path: str | os.PathLike, report: dict[str, Any]) -> Path:
     """Writes ``report`` as indented JSON (NaN and inf become null) atomically."""
-    text = json.dumps(_to_jsonable(report), indent=2, sort_keys=False) + "\n"
+    text = json.dumps(to_jsonable(report), indent=2, sort_keys=False) + "\n"
     return atomic_write_bytes(path, text.encode())
 
 

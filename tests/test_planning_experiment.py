@@ -158,3 +158,10 @@ def test_report_from_partial_file(tmp_path, capsys):
     partial.write_text("{not json\n")
     assert main(["experiment", "--report", str(report), "--from-partial"]) == 2
     assert "line 1: not JSON" in capsys.readouterr().err
+    # A new run never wipes the finished trials of an earlier one.
+    partial.write_text("".join(json.dumps(r) + "\n" for r in done))
+    before = partial.read_text()
+    assert main(["experiment", "--anatomies", "vessel_seen", "--rotations", "0", "--trials", "1",
+                 "--report", str(report)]) == 2
+    assert "already holds finished trials" in capsys.readouterr().err
+    assert partial.read_text() == before

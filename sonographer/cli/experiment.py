@@ -56,10 +56,10 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from sonographer.diagrams.acquisition import ScanTrialSettings, scan_trial
-    from sonographer.errors import SonographerError
+    from sonographer.errors import DataError, SonographerError
     from sonographer.imaging.phantoms import get_phantom
     from sonographer.planning.experiment import ExperimentConfig, plot_errors, run_experiment
-    from sonographer.reporting import check_output_path, write_json_report
+    from sonographer.reporting import check_output_path, to_jsonable, write_json_report
     from sonographer.scenario import load_scenario, resolve_scenario_path
 
     load_scenario(args.scenario)  # fail early on a bad scenario
@@ -83,12 +83,15 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     if args.from_partial:
         out = experiment_from_partial(partial_path, config)
     else:
+        if partial_path.is_file() and partial_path.stat().st_size > 0:
+            raise DataError(f"{partial_path} already holds finished trials of an earlier run; write their report "
+                            "with --from-partial, or move the file away (or pass another --partial) to start anew")
         partial_path.parent.mkdir(parents=True, exist_ok=True)
         partial_path.write_text("")
 
         def append(result: dict) -> None:
             with partial_path.open("a") as f:
-                f.write(json.dumps(result, default=_jsonable) + "\n")
+                f.write(json.dumps(to_jsonable(result)) + "\n")
 
         out = run_experiment(config, functools.partial(scan_trial, settings), progress=True, on_result=append)
     out["partial"] = str(partial_path)
@@ -99,17 +102,6 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     print(format_experiment_summary(out["summary"]))
     print(f"experiment: wrote {report_path} and {plot_path}", file=sys.stderr)
     return 0
-
-
-def _jsonable(value):
-    """numpy scalars and arrays in trial results -> JSON."""
-    import numpy as np
-
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
 def experiment_from_partial(path, config) -> dict:
