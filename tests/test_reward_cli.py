@@ -7,6 +7,7 @@ import numpy as np
 from reward_synthetic import make_demos
 from sonographer.cli import main
 from sonographer.geometry import ImageGeometry
+from sonographer.models.datasets import load_demonstrations
 from sonographer.tracked.sequence import TrackedSequence, write_sequence
 
 
@@ -61,3 +62,19 @@ def test_clean_train_evaluate_round_trip(tmp_path, capsys):
     assert main(["train", "--demos", str(folder), "--out", str(ckpt), "--steps", "40", "--image-size", "16", "16",
                  "--channels", "4", "8", "--latent", "4", "--method", "gpsr"]) == 2
     assert "finished checkpoint" in capsys.readouterr().err
+
+
+def test_demos_record_fan_flag(tmp_path, capsys):
+    out = tmp_path / "demos"
+    base = ["demos", "record", "--phantom", "kidney_seen", "--count", "1", "--kinematic", "--rows", "32", "--cols", "32"]
+    assert main(base + ["--fan-deg", "10", "5", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert "--fan-deg 10 5" in captured.err + captured.out and not out.exists()
+    assert main(base + ["--fan-deg", "0", "0", "--out", str(out)]) == 0
+    fanless = load_demonstrations([out])[0]
+    assert main(base + ["--out", str(tmp_path / "fan")]) == 0
+    fan = load_demonstrations([tmp_path / "fan"])[0]
+    # The fanning waypoints add frames and tilt the probe by at least 6 deg about its long axis.
+    assert len(fan.frames) > len(fanless.frames)
+    tilt = lambda demo: np.degrees(np.abs(np.arcsin(demo.X_RefI[:, 2, 1])))  # noqa: E731  (Ph: z up)
+    assert tilt(fan).max() > 5.9 and tilt(fan).max() > tilt(fanless).max()

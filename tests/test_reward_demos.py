@@ -79,3 +79,32 @@ def test_station_recording_follows_the_plan(tmp_path):
     X_WPh = phantom_pose_in_world(station_scenario(config))
     planned = (X_WPh @ plan.X_PhI[-1])[:2, 3]
     assert np.linalg.norm(demo.X_RefI[-1][:2, 3] - planned) < 0.002
+
+
+def test_expert_fans_about_the_target_depth():
+    from sonographer.demos.expert import fan_waypoints, offset_pose
+
+    X_PhT = probe_pose_from_vector(0.01, -0.012, 0.0, 0.0, 0.0, 0.3)
+    depth = 0.024
+    plan = plan_demonstration(X_PhT, "point", seed=7, pivot_depth_m=depth)
+    assert len(plan.waypoints) == 7
+    tilts = plan.waypoints[3:5, 2]
+    # One fan to each side, 6-14 deg.
+    assert np.sign(tilts[0]) == -np.sign(tilts[1])
+    assert np.all((np.abs(tilts) >= np.deg2rad(6) - 1e-12) & (np.abs(tilts) <= np.deg2rad(14) + 1e-12))
+    assert np.max(np.abs(plan.offsets[:, 2])) >= np.deg2rad(6) - 1e-9
+    # The beam axis of a fanned pose passes through the revisit's beam axis at the pivot depth.
+    def at_depth(offset):
+        X_TI = np.linalg.inv(X_PhT) @ offset_pose(X_PhT, offset)
+        assert abs(X_TI[2, 3]) < 1e-12  # the face stays on the surface
+        return X_TI[:3, 3] + (depth / X_TI[2, 2]) * X_TI[:3, 2]
+    revisit = plan.waypoints[2]
+    for tilt in (np.deg2rad(10), np.deg2rad(-13)):
+        (fan, _) = fan_waypoints(revisit, (tilt, 0.0), depth)
+        np.testing.assert_allclose(at_depth(fan), at_depth(revisit), atol=1e-12)
+    # Closed form without yaw: a tilt rx moves the face d tan(rx) across.
+    (fan, _) = fan_waypoints(np.zeros(5), (np.deg2rad(10), 0.0), depth)
+    np.testing.assert_allclose(fan[:2], [0.0, depth * np.tan(np.deg2rad(10))], atol=1e-12)
+    # (0, 0) leaves the fan out: the expert of the first sessions.
+    old = plan_demonstration(X_PhT, "point", seed=7, config=ExpertConfig(fan_tilt_rad=(0.0, 0.0)))
+    assert len(old.waypoints) == 5 and np.max(np.abs(old.offsets[:, 2])) < np.deg2rad(12)

@@ -35,6 +35,9 @@ def register(subparsers) -> None:
     mode.add_argument("--kinematic", dest="mode", action="store_const", const="kinematic",
                       help="interim mode without the robot: render along the commanded trajectory")
     rec.set_defaults(mode="station")
+    rec.add_argument("--fan-deg", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+                     help="range of the expert's two fanning tilts about the probe's long axis, degrees (default "
+                          "6 14; 0 0 leaves the fan out, the expert of the shipped vessel checkpoint)")
     rec.add_argument("--scenario", default="default", help="station mode: scenario name or YAML (default: default)")
     rec.add_argument("--report", default=None, help="write the JSON report here")
     rec.set_defaults(func=run_record)
@@ -50,12 +53,25 @@ def register(subparsers) -> None:
 
 
 def run_record(args) -> int:
+    import dataclasses
+
+    import numpy as np
+
+    from sonographer.demos.expert import ExpertConfig
     from sonographer.demos.recording import RecordConfig, record_demonstrations
+    from sonographer.errors import SonographerError
     from sonographer.reporting import write_json_report
 
+    expert = ExpertConfig()
+    if args.fan_deg is not None:
+        low, high = args.fan_deg
+        if not (0.0 <= low <= high <= 30.0):
+            raise SonographerError(f"--fan-deg {low:g} {high:g}: give 0 <= MIN <= MAX <= 30 degrees "
+                                   "(0 0 leaves the fan out)")
+        expert = dataclasses.replace(expert, fan_tilt_rad=(float(np.deg2rad(low)), float(np.deg2rad(high))))
     config = RecordConfig(phantom=args.phantom, count=args.count, seed=args.seed, off_target=tuple(args.off_target),
                           preset=args.preset, gain_db=args.gain_db, rows=args.rows, cols=args.cols, mode=args.mode,
-                          scenario=args.scenario)
+                          scenario=args.scenario, expert=expert)
     paths = record_demonstrations(config, args.out)
     for path in paths:
         print(path)

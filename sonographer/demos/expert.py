@@ -2,7 +2,9 @@
 
 The expert moves the probe the way a person searches: it starts away from the target (laterally offset,
 turned about the vertical, slightly tilted), sweeps across the target and overshoots it, comes back to
-it (revisiting the target region), turns the probe into alignment with a small overshoot in rotation,
+it (revisiting the target region), fans the probe to one side and the other (tilts about its long axis,
+pivoting about the target's depth so that the target stays in view, as a sonographer rocks the probe to
+find the plane of the target), turns the probe into alignment with a small overshoot in rotation,
 then comes to rest and holds still with a slight tremor.  Its final pose scatters like a person's:
 about 0.5 mm laterally, 1.5 deg about the vertical and 1 deg in tilt around the target pose; for a
 "line" target (a vessel) it stops anywhere along the vessel.  A demonstration can be told to end off
@@ -46,6 +48,10 @@ class ExpertConfig:
         tremor_m, tremor_rad: standard deviation of the tremor while holding.
         contact_force_N: commanded contact force; force_sigma_N its slow variation during the search.
         off_target_lateral_m, off_target_yaw_rad: ranges of the final offset of an off-target demonstration.
+        fan_tilt_rad: range of the tilt |rx| of the two fanning waypoints after the revisit (one to each
+            side, in random order); ``(0, 0)`` leaves the fan out (the expert of the first sessions).
+            Without it the tilts of the demonstrations stay within a few degrees, and a reward learned
+            from them cannot tell a tilted plane through an organ's axis from the standard plane.
     """
 
     rate_hz: float = 50.0
@@ -70,6 +76,7 @@ class ExpertConfig:
     force_sigma_N: float = 0.5
     off_target_lateral_m: tuple[float, float] = (0.006, 0.010)
     off_target_yaw_rad: tuple[float, float] = (np.deg2rad(15.0), np.deg2rad(30.0))
+    fan_tilt_rad: tuple[float, float] = (np.deg2rad(6.0), np.deg2rad(14.0))
 
 
 @dataclass
@@ -108,9 +115,34 @@ def _signed(rng: np.random.Generator, bounds: tuple[float, float], sign: float |
     return float(sign * rng.uniform(*bounds))
 
 
+def _beam_T(offset: np.ndarray) -> np.ndarray:
+    """Beam direction z_I (3,) in T of the probe at ``offset`` (dx, dy, rx, ry, rz)."""
+    _, _, rx, ry, rz = offset
+    return (rot_z(rz) @ rot_x(rx) @ rot_y(ry))[:, 2]
+
+
+def fan_waypoints(revisit: np.ndarray, tilts_rad: tuple[float, float], pivot_depth_m: float) -> np.ndarray:
+    """Two fanning waypoints (2, 5) from the ``revisit`` offset (5,): its tilt rx replaced by
+    ``tilts_rad`` (radians), and its face centre moved on the surface so that the beam axis still passes
+    through the pivot, the point of the revisit's beam axis ``pivot_depth_m`` below the surface (metres).
+    The probe rocks about the target and keeps it in view, as a sonographer fans.
+    """
+    revisit = np.asarray(revisit, dtype=float)
+    b = _beam_T(revisit)
+    pivot = np.array([revisit[0], revisit[1], 0.0]) + (pivot_depth_m / b[2]) * b
+    out = np.repeat(revisit[None], 2, axis=0)
+    for k, tilt in enumerate(tilts_rad):
+        out[k, 2] = tilt
+        b = _beam_T(out[k])
+        out[k, :2] = (pivot - (pivot_depth_m / b[2]) * b)[:2]
+    return out
+
+
 def plan_waypoints(target_kind: str, rng: np.random.Generator, config: ExpertConfig = ExpertConfig(),
-                   off_target: bool = False) -> np.ndarray:
-    """The search's waypoint offsets (K, 5): start, overshoot, revisit, yaw overshoot, final."""
+                   off_target: bool = False, pivot_depth_m: float = 0.0) -> np.ndarray:
+    """The search's waypoint offsets (K, 5): start, overshoot, revisit, two fanning tilts (unless
+    ``config.fan_tilt_rad`` is (0, 0); pivoting at ``pivot_depth_m`` below the face, metres), yaw
+    overshoot, final."""
     c = config
     lateral_sign = rng.choice([-1.0, 1.0])
     yaw_sign = rng.choice([-1.0, 1.0])
@@ -144,15 +176,23 @@ def plan_waypoints(target_kind: str, rng: np.random.Generator, config: ExpertCon
     revisit[4] = start[4] * rng.uniform(0.1, 0.3)
     turn = final.copy()
     turn[4] = final[4] - yaw_sign * rng.uniform(*c.yaw_overshoot_rad)
-    return np.stack([start, overshoot, revisit, turn, final])
+    if max(c.fan_tilt_rad) <= 0.0:
+        return np.stack([start, overshoot, revisit, turn, final])
+    fan_sign = rng.choice([-1.0, 1.0])
+    tilts = (fan_sign * rng.uniform(*c.fan_tilt_rad), -fan_sign * rng.uniform(*c.fan_tilt_rad))
+    fans = fan_waypoints(revisit, tilts, pivot_depth_m)
+    return np.concatenate([np.stack([start, overshoot, revisit]), fans, np.stack([turn, final])])
 
 
 def plan_demonstration(X_PhT: np.ndarray, target_kind: str, seed: int, config: ExpertConfig = ExpertConfig(),
-                       off_target: bool = False) -> ExpertPlan:
-    """Plans one demonstration toward the target pose ``X_PhT`` (4, 4); equal seeds give equal plans."""
+                       off_target: bool = False, pivot_depth_m: float = 0.0) -> ExpertPlan:
+    """Plans one demonstration toward the target pose ``X_PhT`` (4, 4); equal seeds give equal plans.
+
+    ``pivot_depth_m``: depth of the target below the probe face (metres), the pivot of the fanning
+    tilts (0 = tilt about the face)."""
     rng = np.random.default_rng(seed)
     c = config
-    waypoints = plan_waypoints(target_kind, rng, c, off_target)
+    waypoints = plan_waypoints(target_kind, rng, c, off_target, pivot_depth_m)
     dt = 1.0 / c.rate_hz
     samples = [waypoints[:1]]
     for a, b in zip(waypoints[:-1], waypoints[1:]):

@@ -125,7 +125,8 @@ def record_demonstrations(config: RecordConfig, out_dir: str | Path, show_progre
     listing = []
     for k in tqdm(range(config.count), desc=f"record {config.phantom}", disable=not show_progress, unit="demo"):
         seed = demo_seed(config.seed, k)
-        plan = plan_demonstration(X_PhT, phantom.target_kind, seed, config.expert, off_target=k in config.off_target)
+        plan = plan_demonstration(X_PhT, phantom.target_kind, seed, config.expert, off_target=k in config.off_target,
+                                  pivot_depth_m=phantom.target_depth_m())
         if config.mode == "kinematic":
             frames, poses, forces = record_kinematic(config, plan, simulator)
             timestamps = plan.timestamps_s

@@ -186,6 +186,14 @@ class Phantom:
         on the organ, probe face on the top surface.  Only for "point" targets."""
         raise SonographerError(f"phantom {self.name} has a line target; use centerline_Ph()")
 
+    def target_depth_m(self) -> float:
+        """Depth of the target below the top surface at the target pose, metres: the organ's centre, or
+        the vessel centerline's point at mid-length."""
+        if self.target_kind == "point":
+            return float(-self.standard_pose_Ph()[2, 3] - self.X_PhO()[2, 3])
+        p, _ = self.centerline_Ph()
+        return float(-p[2])
+
     def target_pose_Ph(self) -> np.ndarray:
         """A probe pose ``X_PhI`` (4, 4) that shows the target: the standard pose of an organ, or for a
         vessel the longitudinal view (image plane containing the centerline) centred at mid-length."""
