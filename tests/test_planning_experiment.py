@@ -165,3 +165,48 @@ def test_report_from_partial_file(tmp_path, capsys):
                  "--report", str(report)]) == 2
     assert "already holds finished trials" in capsys.readouterr().err
     assert partial.read_text() == before
+
+
+def test_resume_runs_only_the_missing_trials(tmp_path, capsys):
+    import json
+
+    from sonographer.cli import main
+    from sonographer.planning.experiment import match_finished
+
+    config = ExperimentConfig(anatomies=["vessel", "kidney"], rotations_deg=[0, 30], trials=2, seed=4)
+    specs = make_trials(config)
+    full = run_experiment(config, closed_form_trial, progress=False)
+    stopped = run_trials(specs[:3], closed_form_trial, progress=False)
+    ran = []
+
+    def counting_trial(spec):
+        ran.append(spec.seed)
+        return closed_form_trial(spec)
+
+    resumed = run_experiment(config, counting_trial, progress=False, finished=stopped[::-1])
+    assert resumed["resumed"] == 3 and sorted(ran) == sorted(s.seed for s in specs[3:])
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "trial_wall_s"} for r in rows]  # noqa: E731
+    assert strip(resumed["trials"]) == strip(full["trials"])
+    assert resumed["summary"]["overall"]["e_d_mm"] == full["summary"]["overall"]["e_d_mm"]
+    # Trials of another experiment (another seed) or a trial given twice are refused.
+    other = run_trials(make_trials(ExperimentConfig(anatomies=["vessel"], rotations_deg=[0], trials=1, seed=5)),
+                       closed_form_trial, progress=False)
+    with pytest.raises(SonographerError, match="is not a trial of this experiment"):
+        match_finished(specs, other)
+    with pytest.raises(SonographerError, match="appears twice"):
+        match_finished(specs, stopped[:1] * 2)
+    # The CLI refuses a resume with other settings than the lines record, before running anything.
+    partial = tmp_path / "e.partial.jsonl"
+    line = {**stopped[0], "anatomy": "vessel_seen",
+            "run_settings": {"scenario": "default", "models": {}, "strategy": "grid"}}
+    partial.write_text(json.dumps(line) + "\n")
+    before = partial.read_text()
+    args = ["experiment", "--anatomies", "vessel_seen", "--rotations", "0", "--trials", "1", "--seed", "4",
+            "--report", str(tmp_path / "e.json"), "--resume"]
+    assert main(args) == 2
+    assert "give the same --scenario, --model and --strategy" in capsys.readouterr().err
+    assert main(args + ["--from-partial"]) == 2
+    assert "exclude each other" in capsys.readouterr().err
+    assert main(args[:-1] + ["--partial", str(tmp_path / "none.jsonl"), "--resume"]) == 2
+    assert "not found" in capsys.readouterr().err
+    assert partial.read_text() == before

@@ -6,10 +6,14 @@ Examples::
     sonographer experiment --trials 5 --processes 2 --report exp.json --plot exp.png
     sonographer experiment --trials 10 --ray auto                                  # on a Ray cluster
     sonographer experiment --trials 5 --report exp.json --from-partial             # report what finished
+    sonographer experiment --trials 5 --processes 2 --report exp.json --resume     # run what did not finish
 
 Each finished trial is appended to ``--partial`` (default: the report's name with ``.partial.jsonl``)
 as it arrives, so an experiment stopped early keeps its trials; ``--from-partial`` writes the report
-and the figure from that file without running anything (trials run trial 0 of every group first).
+and the figure from that file without running anything (trials run trial 0 of every group first);
+``--resume`` runs only the trials that the file does not hold yet (same anatomies, rotations and seed;
+each line records the scenario, models and strategy it ran with, and a resume with others is refused)
+and writes the report of all of them.
 """
 
 from __future__ import annotations
@@ -48,6 +52,9 @@ def register(subparsers) -> None:
                         help="append each finished trial here as one JSON line (default: REPORT.partial.jsonl)")
     parser.add_argument("--from-partial", action="store_true",
                         help="do not run: write the report and figure from the trials in --partial")
+    parser.add_argument("--resume", action="store_true",
+                        help="run only the trials that --partial does not hold yet (an interrupted run of the "
+                             "same experiment), appending to it, and report all of them")
     parser.set_defaults(func=run_experiment_command)
 
 
@@ -80,22 +87,38 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     settings = ScanTrialSettings(scenario=str(args.scenario), models=tuple(models), strategy=args.strategy or "",
                                  max_sim_time_s=args.max_sim_s)
     partial_path = Path(args.partial) if args.partial else report_path.with_suffix(".partial.jsonl")
+    run_settings = {"scenario": settings.scenario, "models": dict(models), "strategy": settings.strategy or None}
+    if args.from_partial and args.resume:
+        raise SonographerError("--from-partial and --resume exclude each other: --resume runs the missing trials")
     if args.from_partial:
         out = experiment_from_partial(partial_path, config)
     else:
-        if partial_path.is_file() and partial_path.stat().st_size > 0:
+        finished = []
+        if args.resume:
+            finished = read_partial(partial_path, "--resume")
+            for k, line in enumerate(finished):
+                if "run_settings" in line and line["run_settings"] != run_settings:
+                    raise DataError(f"--resume: trial {k + 1} of {partial_path} ran with {line['run_settings']}, "
+                                    f"this run has {run_settings}; give the same --scenario, --model and --strategy")
+        elif partial_path.is_file() and partial_path.stat().st_size > 0:
             raise DataError(f"{partial_path} already holds finished trials of an earlier run; write their report "
-                            "with --from-partial, or move the file away (or pass another --partial) to start anew")
-        partial_path.parent.mkdir(parents=True, exist_ok=True)
-        partial_path.write_text("")
+                            "with --from-partial, run the missing ones with --resume, or move the file away (or "
+                            "pass another --partial) to start anew")
+        else:
+            partial_path.parent.mkdir(parents=True, exist_ok=True)
+            partial_path.write_text("")
 
         def append(result: dict) -> None:
             with partial_path.open("a") as f:
-                f.write(json.dumps(to_jsonable(result)) + "\n")
+                f.write(json.dumps(to_jsonable({**result, "run_settings": run_settings})) + "\n")
 
-        out = run_experiment(config, functools.partial(scan_trial, settings), progress=True, on_result=append)
+        out = run_experiment(config, functools.partial(scan_trial, settings), progress=True, on_result=append,
+                             finished=finished)
+        if args.resume:
+            print(f"experiment: {out['resumed']} trial(s) from {partial_path}, "
+                  f"{len(out['trials']) - out['resumed']} run now", file=sys.stderr)
     out["partial"] = str(partial_path)
-    out["settings"] = {"scenario": settings.scenario, "models": dict(models), "strategy": settings.strategy or None}
+    out["settings"] = run_settings
     plot_errors(out["trials"], plot_path, title=f"{args.trials} trial(s) per anatomy and rotation")
     out["plot"] = str(plot_path)
     write_json_report(report_path, out)
@@ -104,26 +127,41 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def read_partial(path, flag: str) -> list[dict]:
+    """The finished trials (one dict per JSON line) of a partial-trials file.
+
+    Raises:
+        DataError: a missing, empty or unreadable file (the message names ``flag``).
+    """
+    from pathlib import Path
+
+    from sonographer.errors import DataError
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{flag}: {path} not found (run the experiment first, or pass --partial)")
+    trials = []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            trials.append(json.loads(line))
+        except json.JSONDecodeError as error:
+            raise DataError(f"{flag}: {path} line {number}: not JSON ({error.msg})") from None
+    if not trials:
+        raise DataError(f"{flag}: {path} holds no finished trial")
+    return trials
+
+
 def experiment_from_partial(path, config) -> dict:
     """The experiment report (``config``, ``summary``, ``trials``) from a ``--partial`` JSON-lines file.
 
     Raises:
         DataError: a missing, empty or unreadable file.
     """
-    from pathlib import Path
-
-    from sonographer.errors import DataError
     from sonographer.planning.experiment import summarize
 
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"--from-partial: {path} not found (run the experiment first, or pass --partial)")
-    try:
-        trials = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    except json.JSONDecodeError as error:
-        raise DataError(f"--from-partial: {path} line {error.lineno}: not JSON ({error.msg})") from None
-    if not trials:
-        raise DataError(f"--from-partial: {path} holds no finished trial")
+    trials = read_partial(path, "--from-partial")
     rank = {name: k for k, name in enumerate(config.anatomies)}
     trials.sort(key=lambda r: (rank.get(r["anatomy"], len(rank)), r["phantom_yaw_deg"], r["trial"]))
     from dataclasses import asdict

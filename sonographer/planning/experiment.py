@@ -27,7 +27,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from sonographer.errors import ConfigError, SonographerError
+from sonographer.errors import ConfigError, DataError, SonographerError
 
 
 @dataclass
@@ -312,13 +312,49 @@ def plot_errors(results: list[dict[str, Any]], path: str | Path, title: str = ""
     return atomic_write_bytes(path, buf.getvalue())
 
 
+def match_finished(specs: list[TrialSpec], finished: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
+    """Which specs ``finished`` results (e.g. the lines of a partial-trials file) already answer.
+
+    A result answers the spec with its anatomy, phantom rotation and trial number, and must carry that
+    spec's seed.  Returns ``{spec index: result}``.
+
+    Raises:
+        DataError: a result that belongs to no spec of this experiment (other anatomies, rotations,
+            trial count or seed) or answers a spec twice.
+    """
+    index = {(s.anatomy, float(s.phantom_yaw_deg), s.trial): n for n, s in enumerate(specs)}
+    out: dict[int, dict[str, Any]] = {}
+    for k, result in enumerate(finished):
+        try:
+            key = (result["anatomy"], float(result["phantom_yaw_deg"]), int(result["trial"]))
+            seed = int(result["seed"])
+        except (KeyError, TypeError, ValueError):
+            raise DataError(f"finished trial {k + 1} has no anatomy, phantom_yaw_deg, trial and seed") from None
+        n = index.get(key)
+        if n is None or specs[n].seed != seed:
+            raise DataError(f"finished trial {k + 1} ({key[0]}, {key[1]:g} deg, trial {key[2]}, seed {seed}) is not "
+                            "a trial of this experiment: give the same --anatomies, --rotations, --trials (or "
+                            "more) and --seed as the run that wrote it")
+        if n in out:
+            raise DataError(f"finished trial {k + 1} ({key[0]}, {key[1]:g} deg, trial {key[2]}) appears twice")
+        out[n] = result
+    return out
+
+
 def run_experiment(config: ExperimentConfig, trial_fn: Callable[[TrialSpec], dict],
-                   progress: bool = True, on_result: Callable[[dict[str, Any]], None] | None = None
-                   ) -> dict[str, Any]:
-    """Makes the trials, runs them, summarises; returns ``{"config", "summary", "trials", "wall_s"}``.
-    ``on_result``: see :func:`run_trials`."""
+                   progress: bool = True, on_result: Callable[[dict[str, Any]], None] | None = None,
+                   finished: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Makes the trials, runs them, summarises; returns ``{"config", "summary", "trials", "wall_s",
+    "resumed"}``.  ``on_result``: see :func:`run_trials`.  ``finished``: results of an interrupted run
+    of the same experiment (:func:`match_finished`); only the other trials run (``resumed`` counts the
+    reused ones), and the report holds both."""
     t0 = time.perf_counter()
     specs = make_trials(config)
-    results = run_trials(specs, trial_fn, config.processes, config.ray_address, progress, on_result)
+    done = match_finished(specs, finished or [])
+    todo = [n for n in range(len(specs)) if n not in done]
+    fresh = run_trials([specs[n] for n in todo], trial_fn, config.processes, config.ray_address, progress, on_result)
+    results = [done[n] if n in done else None for n in range(len(specs))]
+    for n, result in zip(todo, fresh):
+        results[n] = result
     return {"config": asdict(config), "summary": summarize(results, config), "trials": results,
-            "wall_s": time.perf_counter() - t0}
+            "wall_s": time.perf_counter() - t0, "resumed": len(done)}
