@@ -2,11 +2,10 @@
 # Records every demonstration set of the reward experiment in the station (the default --station mode:
 # iiwa with hybrid force control and the live image synthesizer), same phantoms, seeds and counts as
 # scripts/reward_experiment.sh documents, into a new folder (default runs/demos_station). Sets that
-# already exist there are kept (never overwritten). The organ sets use the expert's default fanning tilts
-# (6-14 deg, since the third session); the vessel sets leave the fan out (--fan-deg 0 0), as the
-# demonstrations of the shipped vessel checkpoint did: a tilt about a vessel's long axis keeps the
-# centerline in the plane, so it is not an error there.
-# Usage: [ANATOMIES="heart kidney"] scripts/reward_record_station.sh [OUT_DIR]
+# already exist there are kept (never overwritten). FAN="6 14" makes the expert fan the organ probes
+# (--fan-deg; the vessel sets never fan: a tilt about a vessel's long axis keeps the centerline in the
+# plane). The shipped checkpoints were trained on sets recorded without it.
+# Usage: [ANATOMIES="heart kidney"] [FAN="6 14"] scripts/reward_record_station.sh [OUT_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi
@@ -24,7 +23,7 @@ mkdir -p "$D"
 declare -A SEED=([vessel]=0 [heart]=1 [kidney]=2)
 for anatomy in ${ANATOMIES:-vessel heart kidney}; do
   s=${SEED[$anatomy]}
-  fan=(); if [ "$anatomy" = vessel ]; then fan=(--fan-deg 0 0); fi
+  fan=(); if [ -n "${FAN:-}" ] && [ "$anatomy" != vessel ]; then fan=(--fan-deg $FAN); fi
   record "${anatomy}_seen" "${anatomy}_seen" 10 "$s" --off-target 9 "${fan[@]}"
   record "${anatomy}_seen_test" "${anatomy}_seen" 3 $((200 + s)) "${fan[@]}"
   record "${anatomy}_unseen" "${anatomy}_unseen" 3 $((100 + s)) --gain-db 48 "${fan[@]}"

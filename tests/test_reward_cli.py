@@ -70,9 +70,9 @@ def test_demos_record_fan_flag(tmp_path, capsys):
     assert main(base + ["--fan-deg", "10", "5", "--out", str(out)]) == 2
     captured = capsys.readouterr()
     assert "--fan-deg 10 5" in captured.err + captured.out and not out.exists()
-    assert main(base + ["--fan-deg", "0", "0", "--out", str(out)]) == 0
+    assert main(base + ["--out", str(out)]) == 0
     fanless = load_demonstrations([out])[0]
-    assert main(base + ["--out", str(tmp_path / "fan")]) == 0
+    assert main(base + ["--fan-deg", "6", "14", "--out", str(tmp_path / "fan")]) == 0
     fan = load_demonstrations([tmp_path / "fan"])[0]
     # The fanning waypoints add frames and tilt the probe by at least 6 deg about its long axis.
     assert len(fan.frames) > len(fanless.frames)

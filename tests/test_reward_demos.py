@@ -86,7 +86,8 @@ def test_expert_fans_about_the_target_depth():
 
     X_PhT = probe_pose_from_vector(0.01, -0.012, 0.0, 0.0, 0.0, 0.3)
     depth = 0.024
-    plan = plan_demonstration(X_PhT, "point", seed=7, pivot_depth_m=depth)
+    fan = ExpertConfig(fan_tilt_rad=(np.deg2rad(6), np.deg2rad(14)))
+    plan = plan_demonstration(X_PhT, "point", seed=7, config=fan, pivot_depth_m=depth)
     assert len(plan.waypoints) == 7
     tilts = plan.waypoints[3:5, 2]
     # One fan to each side, 6-14 deg.
@@ -105,6 +106,6 @@ def test_expert_fans_about_the_target_depth():
     # Closed form without yaw: a tilt rx moves the face d tan(rx) across.
     (fan, _) = fan_waypoints(np.zeros(5), (np.deg2rad(10), 0.0), depth)
     np.testing.assert_allclose(fan[:2], [0.0, depth * np.tan(np.deg2rad(10))], atol=1e-12)
-    # (0, 0) leaves the fan out: the expert of the first sessions.
-    old = plan_demonstration(X_PhT, "point", seed=7, config=ExpertConfig(fan_tilt_rad=(0.0, 0.0)))
+    # (0, 0), the default, leaves the fan out.
+    old = plan_demonstration(X_PhT, "point", seed=7)
     assert len(old.waypoints) == 5 and np.max(np.abs(old.offsets[:, 2])) < np.deg2rad(12)

@@ -36,8 +36,8 @@ def register(subparsers) -> None:
                       help="interim mode without the robot: render along the commanded trajectory")
     rec.set_defaults(mode="station")
     rec.add_argument("--fan-deg", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
-                     help="range of the expert's two fanning tilts about the probe's long axis, degrees (default "
-                          "6 14; 0 0 leaves the fan out, the expert of the shipped vessel checkpoint)")
+                     help="fan the probe: range of the expert's two fanning tilts about the probe's long axis, "
+                          "degrees, e.g. 6 14 (default 0 0: no fan, the expert of the shipped checkpoints)")
     rec.add_argument("--scenario", default="default", help="station mode: scenario name or YAML (default: default)")
     rec.add_argument("--report", default=None, help="write the JSON report here")
     rec.set_defaults(func=run_record)

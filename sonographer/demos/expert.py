@@ -2,9 +2,9 @@
 
 The expert moves the probe the way a person searches: it starts away from the target (laterally offset,
 turned about the vertical, slightly tilted), sweeps across the target and overshoots it, comes back to
-it (revisiting the target region), fans the probe to one side and the other (tilts about its long axis,
-pivoting about the target's depth so that the target stays in view, as a sonographer rocks the probe to
-find the plane of the target), turns the probe into alignment with a small overshoot in rotation,
+it (revisiting the target region), optionally fans the probe to one side and the other (tilts about its
+long axis, pivoting about the target's depth so that the target stays in view, as a sonographer rocks
+the probe), turns the probe into alignment with a small overshoot in rotation,
 then comes to rest and holds still with a slight tremor.  Its final pose scatters like a person's:
 about 0.5 mm laterally, 1.5 deg about the vertical and 1 deg in tilt around the target pose; for a
 "line" target (a vessel) it stops anywhere along the vessel.  A demonstration can be told to end off
@@ -49,9 +49,10 @@ class ExpertConfig:
         contact_force_N: commanded contact force; force_sigma_N its slow variation during the search.
         off_target_lateral_m, off_target_yaw_rad: ranges of the final offset of an off-target demonstration.
         fan_tilt_rad: range of the tilt |rx| of the two fanning waypoints after the revisit (one to each
-            side, in random order); ``(0, 0)`` leaves the fan out (the expert of the first sessions).
-            Without it the tilts of the demonstrations stay within a few degrees, and a reward learned
-            from them cannot tell a tilted plane through an organ's axis from the standard plane.
+            side, in random order), e.g. 6-14 deg; ``(0, 0)`` (the default, the expert of the shipped
+            checkpoints) leaves the fan out.  Fanned demonstrations did not teach the reward to tell a
+            tilted plane through an organ's long axis from the standard plane (docs/reward.md), so the
+            fan is opt-in.
     """
 
     rate_hz: float = 50.0
@@ -76,7 +77,7 @@ class ExpertConfig:
     force_sigma_N: float = 0.5
     off_target_lateral_m: tuple[float, float] = (0.006, 0.010)
     off_target_yaw_rad: tuple[float, float] = (np.deg2rad(15.0), np.deg2rad(30.0))
-    fan_tilt_rad: tuple[float, float] = (np.deg2rad(6.0), np.deg2rad(14.0))
+    fan_tilt_rad: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass
