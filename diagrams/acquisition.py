@@ -176,6 +176,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
     c(planner.GetOutputPort("coarse_ready"), supervisor.GetInputPort("coarse_ready"))
     c(planner.GetOutputPort("coarse_vector"), supervisor.GetInputPort("coarse_vector"))
     c(planner.GetOutputPort("coarse_candidates"), supervisor.GetInputPort("coarse_candidates"))
+    c(planner.GetOutputPort("coarse_result"), supervisor.GetInputPort("coarse_result"))
     c(station.GetOutputPort("safety_stopped"), supervisor.GetInputPort("safety_stopped"))
     c(supervisor.GetOutputPort("X_WI_desired"), station.GetInputPort("X_WI_desired"))
     c(supervisor.GetOutputPort("contact_force_desired"), station.GetInputPort("contact_force_desired"))
@@ -322,6 +323,8 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         "fine_strategy": scenario.fine_search.strategy,
         "fine_moves": summary["fine_moves"],
         "fine_best_reward": summary["best_reward"],
+        "fine_best_score": summary["best_score"],
+        "fine_coarse_prior_weight": scenario.fine_search.coarse_prior_weight,
         "sweep_frames": len(sweep),
         "sweep_lines": int(len(h.path_W.lines)),
         "compounding_s": compound_s if volume is not None else None,

@@ -35,7 +35,7 @@ from pydrake.systems.framework import LeafSystem
 
 from sonographer.geometry import PROBE_THICKNESS_M, PROBE_WIDTH_M
 from sonographer.planning.config import FineSearchConfig
-from sonographer.planning.fine_search import FineSearch, offset_pose
+from sonographer.planning.fine_search import FineSearch, apply_offset, offset_pose
 from sonographer.planning.scan_path import ScanPath
 from sonographer.systems.probe_command import ProbeCommandPlan
 
@@ -227,6 +227,7 @@ class _Box:
         self.correction = np.zeros(3)                # command shift across z_I, W, metres
         self.n_corrections = 0                       # corrections made at the current goal
         self.total_corrections = 0
+        self.prior = None                            # CoarseResult whose smoothed field is the search prior
 
     def __deepcopy__(self, memo) -> "_Box":
         if self.search is not None:
@@ -238,6 +239,7 @@ class _Box:
         out.candidate_rewards, out.candidates_done = list(self.candidate_rewards), self.candidates_done
         out.extra_moves = self.extra_moves
         out.goal, out.correction = self.goal, self.correction.copy()
+        out.prior = self.prior
         out.n_corrections, out.total_corrections = self.n_corrections, self.total_corrections
         return out
 
@@ -255,6 +257,8 @@ class FineSearchSupervisor(LeafSystem):
         - coarse_ready      # (1,) from CoarsePlannerSystem
         - coarse_vector     # (6,) coarse pose vector (x, y, z, rx, ry, rz)
         - coarse_candidates # (6 n_candidates,) candidate pose vectors, best first (NaN rows unused)
+        - coarse_result     # abstract CoarseResult from CoarsePlannerSystem (read only when
+                            #   fine.coarse_prior_weight > 0; may stay unconnected otherwise)
         - safety_stopped    # (1,) from the station
         output_ports:
         - X_WI_desired            # abstract RigidTransform
@@ -262,7 +266,12 @@ class FineSearchSupervisor(LeafSystem):
         - record                  # (1,) 1 while sweeping a line
         - plan_request            # (1,) 1 once the sweep is over
         - phase                   # (1,) index into PHASES
-        - search_status           # (3,) [moves so far, best reward so far, done 0/1]
+        - search_status           # (3,) [moves so far, best search score so far, done 0/1]
+
+    The search maximises the live reward, plus ``fine.coarse_prior_weight`` times the coarse planner's
+    smoothed reward field interpolated at the search pose's R_z and R_x and the search centre's x, y
+    (0 where the field has no valid cell) when that weight is positive; the candidate check compares
+    live rewards only.
 
     Args:
         sweep_plan: from :func:`make_sweep_plan` (times from 0 = the start of the simulation).
@@ -292,6 +301,7 @@ class FineSearchSupervisor(LeafSystem):
         self.DeclareVectorInputPort("coarse_ready", 1)
         self.DeclareVectorInputPort("coarse_vector", 6)
         self.DeclareVectorInputPort("coarse_candidates", 6 * self._n_candidates)
+        self.DeclareAbstractInputPort("coarse_result", AbstractValue.Make(None))
         self.DeclareVectorInputPort("safety_stopped", 1)
         initial = np.zeros(_STATE_SIZE)
         initial[_BEST] = -np.inf
@@ -316,6 +326,19 @@ class FineSearchSupervisor(LeafSystem):
 
     def _b(self, context) -> _Box:
         return context.get_abstract_state(self._box).get_value()
+
+    def _prior(self, box: _Box, offset: np.ndarray) -> float:
+        """The coarse smoothed reward at the search pose's orientation ``offset[2:]`` and the search
+        centre's position (0 where it has no valid cell, and when the prior is off).
+
+        Orientation only: the moving window of the coarse planner shifts the smoothed optimum by
+        millimetres (a 3 x 3 cell window is 9 mm wide), and the live image resolves position far better
+        (measured: a position prior moved the vessel's plane 1-2 mm off it)."""
+        if box.prior is None:
+            return 0.0
+        turned = np.array([0.0, 0.0, offset[2], offset[3]])
+        value = float(box.prior.smoothed_at(apply_offset(box.coarse_vector, turned)[None])[0])
+        return value if math.isfinite(value) else 0.0
 
     def _target(self, box: _Box, offset: np.ndarray) -> np.ndarray:
         """Sets the goal to the search offset's pose and returns its command (see :meth:`_goal_command`)."""
@@ -432,6 +455,12 @@ class FineSearchSupervisor(LeafSystem):
                     self._check_candidate(context, box, s, t)
                     changed = True
             elif t >= s[_T_PHASE] + box.approach.end_time_s:
+                if self._fine.coarse_prior_weight > 0:
+                    port = self.GetInputPort("coarse_result")
+                    box.prior = port.Eval(context) if port.HasValue(context) else None
+                    if box.prior is None:
+                        raise RuntimeError("FineSearchSupervisor: fine_search.coarse_prior_weight > 0 needs the "
+                                           "coarse planner's coarse_result on the coarse_result input")
                 box.search = FineSearch(self._fine)
                 box.pending_offset = box.search.ask()
                 self._start_move(box, s, t, self._target(box, box.pending_offset))
@@ -443,8 +472,10 @@ class FineSearchSupervisor(LeafSystem):
             elif t >= s[_T_MOVE_END] + self._fine.settle_s:
                 reward = float(self.GetInputPort("reward").Eval(context)[0])
                 X_meas = self.GetInputPort("X_WI").Eval(context).GetAsMatrix4()
-                box.search.tell(reward)
+                prior = self._prior(box, box.pending_offset)
+                box.search.tell(reward + self._fine.coarse_prior_weight * prior)
                 box.history.append({"time_s": t, "offset": box.pending_offset.copy(), "reward": reward,
+                                    "prior": prior,
                                     "X_WI": X_meas, "corrections": box.n_corrections,
                                     "correction_m": box.correction.copy(),
                                     "contact_force_N": float(self.GetInputPort("contact_force").Eval(context)[0])})
@@ -501,11 +532,18 @@ class FineSearchSupervisor(LeafSystem):
 
     # --- results -------------------------------------------------------------------------------------
     def summary(self, root_context) -> dict:
-        """Phase, coarse vector, final offset, moves and the search history from a root context."""
+        """Phase, coarse vector, final offset, moves and the search history from a root context.
+
+        ``best_score`` is the search's objective at the chosen pose (live reward + prior weight x coarse
+        prior), ``best_reward`` the live reward there."""
         context = self.GetMyContextFromRoot(root_context)
         s, box = self._s(context), self._b(context)
+        searched = [h for h in box.history if "candidate" not in h]
+        weight = self._fine.coarse_prior_weight
+        best = max(searched, key=lambda h: h["reward"] + weight * h["prior"]) if searched else None
         return {"phase": PHASES[int(s[_PHASE])], "fine_moves": int(s[_N_MOVES]),
-                "best_reward": float(s[_BEST]) if np.isfinite(s[_BEST]) else None,
+                "best_score": float(s[_BEST]) if np.isfinite(s[_BEST]) else None,
+                "best_reward": None if best is None else float(best["reward"]),
                 "coarse_vector": None if box.coarse_vector is None else box.coarse_vector.copy(),
                 "final_offset": None if box.final_offset is None else box.final_offset.copy(),
                 "final_pose_desired": None if box.move is None else box.move.X_WI[-1].copy(),

@@ -14,7 +14,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from sonographer.errors import ConfigError
 from sonographer.geometry import probe_pose_from_vector
@@ -122,7 +122,19 @@ class FakeProbe(LeafSystem):
         output.SetAtIndex(0, 0.05 if abs(rx) > math.radians(15) else float(np.exp(-(d / 0.006) ** 2)))
 
 
-def _run_supervisor(candidates, p_star, fine, push=0.006):
+class PeakPrior:
+    """Stand-in for a CoarseResult: a smoothed field peaked at ``x_peak`` (W, metres) along x and at
+    ``rz_peak`` (radians) in R_z."""
+
+    def __init__(self, x_peak, rz_peak):
+        self.x_peak, self.rz_peak = x_peak, rz_peak
+
+    def smoothed_at(self, vectors):
+        v = np.asarray(vectors)
+        return np.exp(-((v[:, 0] - self.x_peak) / 0.004) ** 2 - ((v[:, 5] - self.rz_peak) / 0.1) ** 2)
+
+
+def _run_supervisor(candidates, p_star, fine, push=0.006, prior=None):
     X0 = probe_pose_from_vector(0.55, 0.0, SURFACE_Z + 0.05)
     sweep = ProbeCommandPlan(np.array([0.0, 0.1]), np.array([X0, X0]), np.zeros(2), ["approach", "done"])
     builder = DiagramBuilder()
@@ -136,6 +148,9 @@ def _run_supervisor(candidates, p_star, fine, push=0.006):
     builder.Connect(sup.GetOutputPort("X_WI_desired"), probe.get_input_port(0))
     builder.Connect(probe.GetOutputPort("X_WI"), sup.GetInputPort("X_WI"))
     builder.Connect(probe.GetOutputPort("reward"), sup.GetInputPort("reward"))
+    if prior is not None:
+        src = builder.AddSystem(ConstantValueSource(AbstractValue.Make(prior)))
+        builder.Connect(src.get_output_port(), sup.GetInputPort("coarse_result"))
     diagram = builder.Build()
     sim = Simulator(diagram)
     sim.AdvanceTo(150.0 if fine.max_moves == 0 else 80.0)
@@ -153,7 +168,7 @@ def test_supervisor_checks_candidates_live_and_corrects_the_sideways_push():
     cands = [np.array([0.556, 0.008, SURFACE_Z, math.radians(-25), 0.0, 0.0]),
              np.array([0.553, -0.006, SURFACE_Z, math.radians(20), 0.0, 0.0]),
              np.array([0.550, 0.0, SURFACE_Z, 0.0, 0.0, 0.0])]
-    fine = FineSearchConfig(max_moves=12, settle_s=0.1, range_deg=5.0)
+    fine = FineSearchConfig(max_moves=12, settle_s=0.1, range_deg=5.0, coarse_prior_weight=0.0)
     summary, X_meas = _run_supervisor(cands, p_star, fine)
     assert summary["chosen_candidate"] == 2
     rewards = [c["live_reward"] for c in summary["candidates"]]
@@ -174,7 +189,7 @@ def test_supervisor_correction_puts_a_tilted_face_where_commanded():
     tol = 0.4e-3
     for max_corr in (3, 0):
         fine = FineSearchConfig(max_moves=4, settle_s=0.1, range_deg=5.0, correct_tol_mm=tol * 1e3,
-                                max_corrections=max_corr)
+                                max_corrections=max_corr, coarse_prior_weight=0.0)
         summary, X_meas = _run_supervisor(cand, np.array([0.55, 0.0]), fine, push=0.02)
         offsets = [np.linalg.norm(h["X_WI"][:2, 3] - (0.55 + h["offset"][0], h["offset"][1]))
                    for h in summary["history"] if "candidate" not in h]
@@ -192,3 +207,30 @@ def test_supervisor_correction_puts_a_tilted_face_where_commanded():
         else:
             assert summary["corrections"] == 0
             assert min(offsets) > 0.8 * push
+
+
+def test_supervisor_adds_the_coarse_prior_to_the_live_reward():
+    # The live reward peaks at x = 0.550 m whatever the yaw; the coarse field at x = 0.560 m and
+    # R_z = 0.1 rad.  With weight 0 (the paper) the search ends at the live peak and does not turn; with
+    # a large weight it turns to the prior's R_z but keeps the live reward's position (the prior is read
+    # at the search centre's x, y), and the history keeps the prior of every pose.
+    cand = [np.array([0.555, 0.0, SURFACE_Z, 0.0, 0.0, 0.0])]
+    ends = {}
+    for weight in (0.0, 3.0):
+        fine = FineSearchConfig(settle_s=0.05, range_deg=10.0, coarse_prior_weight=weight)
+        summary, X_meas = _run_supervisor(cand, np.array([0.550, 0.0]), fine, prior=PeakPrior(0.560, 0.1))
+        ends[weight] = (X_meas[0, 3], summary["final_offset"][2])
+        search = [h for h in summary["history"] if "candidate" not in h]
+        if weight:
+            assert all(0.0 < h["prior"] <= 1.0 for h in search)
+            assert summary["best_score"] > summary["best_reward"]
+        else:
+            assert all(h["prior"] == 0.0 for h in search)
+            assert summary["best_score"] == pytest.approx(summary["best_reward"])
+    assert abs(ends[0.0][0] - 0.550) < 0.0015 and abs(ends[0.0][1]) < 1e-9
+    assert abs(ends[3.0][0] - 0.550) < 0.0015 and abs(ends[3.0][1] - 0.1) < math.radians(1.5)
+    with pytest.raises(ConfigError, match="coarse_prior_weight"):
+        FineSearchConfig(coarse_prior_weight=-1.0).validate()
+    # A diagram that gives the supervisor no coarse result while the prior is on: a clear error.
+    with pytest.raises(RuntimeError, match="coarse_prior_weight > 0 needs the coarse planner's coarse_result"):
+        _run_supervisor(cand, np.array([0.550, 0.0]), FineSearchConfig(settle_s=0.05, coarse_prior_weight=1.0))

@@ -205,3 +205,46 @@ def test_virtual_slice_shape_and_repeat_upsampling():
     direct = slice_volume(volume, poses, coarse, dtype=np.uint8)
     back = cv2.resize(images[0].astype(np.float32), (16, 16), interpolation=cv2.INTER_AREA)
     np.testing.assert_array_equal(back, direct[0].astype(np.float32))
+
+
+def _grid(valid=None):
+    from sonographer.planning.coarse import PoseGrid
+
+    xs, ys = np.arange(4) * 0.003, np.arange(3) * 0.003 - 0.003
+    rzs, rxs = np.radians(np.arange(0, 180, 5.0)), np.radians([-10.0, -5.0, 0.0, 5.0, 10.0])
+    shape = (len(xs), len(ys), len(rzs), len(rxs))
+    return PoseGrid(xs, ys, rzs, rxs, 0.0, np.ones(shape, bool) if valid is None else valid)
+
+
+def test_interpolate_field_known_answers():
+    from sonographer.planning.coarse import interpolate_field
+
+    grid = _grid()
+    X, Y, RZ, RX = np.meshgrid(grid.xs, grid.ys, grid.rzs, grid.rxs, indexing="ij")
+    linear = 2.0 * X - 3.0 * Y + 0.5 * RZ + 0.25 * RX   # multilinear interpolation is exact on it
+    v = np.array([[0.0041, -0.0017, 0.0, np.radians(3.3), 0.0, np.radians(47.0)],
+                  [0.0090, 0.0030, 0.0, np.radians(-10.0), 0.0, np.radians(175.0)]])
+    expected = 2.0 * v[:, 0] - 3.0 * v[:, 1] + 0.5 * v[:, 5] + 0.25 * v[:, 3]
+    np.testing.assert_allclose(interpolate_field(grid, linear, v, wrap_rz=False), expected, atol=1e-12)
+    # Wrap: rz + 180 deg with rx mirrored is the same plane, the same value; between 175 deg and
+    # 180 deg the field continues into cell 0 mirrored.
+    field_ = np.random.default_rng(0).random(grid.shape)
+    turned = v.copy()
+    turned[:, 5] += np.pi
+    turned[:, 3] *= -1
+    np.testing.assert_allclose(interpolate_field(grid, field_, turned, True), interpolate_field(grid, field_, v, True),
+                               atol=1e-12)
+    seam = np.array([[0.0, 0.0, 0.0, np.radians(5.0), 0.0, np.radians(177.5)]])
+    ix, iy = 0, 1
+    np.testing.assert_allclose(interpolate_field(grid, field_, seam, True),
+                               0.5 * field_[ix, iy, -1, 3] + 0.5 * field_[ix, iy, 0, 1], atol=1e-12)
+    # Outside the grid: NaN; a NaN corner is dropped and the others renormalised.
+    outside = v[:1].copy()
+    outside[0, 0] = 0.02
+    assert np.isnan(interpolate_field(grid, field_, outside, True)[0])
+    holes = np.ones(grid.shape)
+    holes[0, 1, 0, 2] = np.nan
+    on = np.array([[0.0015, 0.0, 0.0, 0.0, 0.0, np.radians(2.5)]])
+    assert interpolate_field(grid, holes, on, True)[0] == pytest.approx(1.0)
+    holes[:] = np.nan
+    assert np.isnan(interpolate_field(grid, holes, on, True)[0])

@@ -217,6 +217,67 @@ def smooth_reward_field(field_: np.ndarray, valid: np.ndarray, window: tuple[int
     return out
 
 
+def interpolate_field(grid: PoseGrid, field_: np.ndarray, vectors: np.ndarray, wrap_rz: bool) -> np.ndarray:
+    """Multilinear interpolation of a 4-D field over the pose grid at pose vectors.
+
+    Args:
+        grid: the pose grid (axes ``xs, ys`` in metres, ``rzs, rxs`` in radians, uniform steps).
+        field_: float (nx, ny, nrz, nrx), NaN at invalid cells (e.g. ``CoarseResult.smoothed``).
+        vectors: (N, 6) pose vectors ``(x, y, z, rx, ry, rz)`` in the grid's reference frame (z and ry
+            are ignored: every grid pose has the same face height and no ry).
+        wrap_rz: the grid's R_z axis spans one half turn: a pose at ``rz + k pi`` is looked up at ``rz``
+            with ``rx`` mirrored for odd k (the same plane, see :func:`smooth_reward_field`); otherwise
+            R_z is taken modulo a full turn into the grid's span.
+
+    Returns:
+        (N,) interpolated values; the weights of NaN corners are dropped and the rest renormalised; NaN
+        where every corner is NaN or the pose is outside the grid.
+    """
+    v = np.atleast_2d(np.asarray(vectors, dtype=float))
+    f = np.asarray(field_, dtype=float)
+    axes = [grid.xs, grid.ys, grid.rzs, grid.rxs]
+    rz, rx = v[:, 5].copy(), v[:, 3].copy()
+    if wrap_rz:
+        turns = np.floor((rz - grid.rzs[0]) / np.pi + 1e-9)
+        rz = rz - turns * np.pi
+        rx = np.where(turns % 2 == 1, -rx, rx)
+        # Cell nrz continues the R_z axis at rzs[0] + pi: cell 0 with R_x mirrored.
+        f = np.concatenate([f, f[:, :, :1, ::-1]], axis=2)
+        axes[2] = np.append(grid.rzs, grid.rzs[0] + np.pi)
+    else:
+        rz = grid.rzs[0] + (rz - grid.rzs[0]) % (2 * np.pi)
+    coords = [v[:, 0], v[:, 1], rz, rx]
+    lower, frac = [], []
+    inside = np.ones(len(v), dtype=bool)
+    for a, c in zip(axes, coords):
+        if len(a) == 1:
+            lower.append(np.zeros(len(v), dtype=int))
+            frac.append(np.zeros(len(v)))
+            inside &= np.abs(c - a[0]) < 1e-9
+            continue
+        t = (c - a[0]) / (a[1] - a[0])
+        inside &= (t >= -1e-9) & (t <= len(a) - 1 + 1e-9)
+        i = np.clip(np.floor(t + 1e-9).astype(int), 0, len(a) - 2)
+        lower.append(i)
+        frac.append(np.clip(t - i, 0.0, 1.0))
+    num = np.zeros(len(v))
+    den = np.zeros(len(v))
+    for corner in np.ndindex(2, 2, 2, 2):
+        w = np.ones(len(v))
+        idx = []
+        for k, bit in enumerate(corner):
+            w = w * (frac[k] if bit else 1.0 - frac[k])
+            idx.append(np.minimum(lower[k] + bit, f.shape[k] - 1))
+        value = f[tuple(idx)]
+        ok = np.isfinite(value) & (w > 0)
+        num += np.where(ok, w * np.where(ok, value, 0.0), 0.0)
+        den += np.where(ok, w, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = num / den
+    out[~inside | (den <= 1e-12)] = np.nan
+    return out
+
+
 @dataclass
 class CoarseResult:
     """What the coarse planner found.
@@ -236,6 +297,7 @@ class CoarseResult:
         slice_shape: rows x cols the virtual images were sliced at (None: not by slicing).
         candidate_index: (k, 4) grid indices of the candidates for the live check
             (:func:`tilt_band_candidates`), best first; row 0 is ``index``.
+        wrap_rz: whether the smoothing continued across R_z = 0 / 180 deg (see :func:`smooth_reward_field`).
     """
 
     pose: np.ndarray
@@ -250,6 +312,12 @@ class CoarseResult:
     timings_s: dict[str, float]
     slice_shape: tuple[int, int] | None = None
     candidate_index: np.ndarray | None = None
+
+    wrap_rz: bool = False
+
+    def smoothed_at(self, vectors: np.ndarray) -> np.ndarray:
+        """The smoothed reward field interpolated at pose vectors (N, 6) (:func:`interpolate_field`)."""
+        return interpolate_field(self.grid, self.smoothed, vectors, self.wrap_rz)
 
     @property
     def candidate_vectors(self) -> np.ndarray:
@@ -421,7 +489,8 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
             raise SonographerError("the reward model returned a non-finite reward")
         rewards[tuple(chunk.T)] = values
     t_eval = time.perf_counter()
-    smoothed = smooth_reward_field(rewards, grid.valid, tuple(config.window), _rz_wraps(grid, config))
+    wrap_rz = _rz_wraps(grid, config)
+    smoothed = smooth_reward_field(rewards, grid.valid, tuple(config.window), wrap_rz)
     best_flat = int(np.nanargmax(smoothed))
     best = np.array(np.unravel_index(best_flat, grid.shape))
     candidates = tilt_band_candidates(grid, smoothed, config.candidates, np.radians(config.candidate_rx_band_deg))
@@ -434,7 +503,7 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
     return CoarseResult(pose=grid.poses(best[None])[0], vector=grid.vectors(best[None])[0], index=best,
                         reward=float(rewards[tuple(best)]), smoothed_reward=float(smoothed[tuple(best)]),
                         grid=grid, rewards=rewards, smoothed=smoothed, n_images=int(len(idx)),
-                        timings_s=timings, candidate_index=candidates)
+                        timings_s=timings, candidate_index=candidates, wrap_rz=wrap_rz)
 
 
 def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray], geometry: ImageGeometry,

@@ -151,6 +151,10 @@ class FineSearchConfig:
             as much across the vessel), mm.
         max_corrections: at most this many corrections per pose (0 = no correction); the correction is
             kept for the next pose of the same search.
+        coarse_prior_weight: the search maximises the live reward plus this weight times the coarse
+            planner's smoothed reward field (from the compounded volume) interpolated at the search
+            pose's R_z and R_x (at the search centre's x, y: the field is smoothed over millimetres, the
+            live image resolves position better); 0 = the live reward alone, as the paper.
     """
 
     strategy: str = "pattern"
@@ -168,6 +172,7 @@ class FineSearchConfig:
     settle_s: float = 0.4
     correct_tol_mm: float = 0.4
     max_corrections: int = 3
+    coarse_prior_weight: float = 2.0
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for an unknown strategy or non-positive sizes."""
@@ -185,6 +190,8 @@ class FineSearchConfig:
             raise ConfigError(f"fine_search.settle_s must be >= 0, got {self.settle_s}")
         if not self.correct_tol_mm > 0:
             raise ConfigError(f"fine_search.correct_tol_mm must be positive, got {self.correct_tol_mm}")
+        if not (math.isfinite(self.coarse_prior_weight) and self.coarse_prior_weight >= 0):
+            raise ConfigError(f"fine_search.coarse_prior_weight must be >= 0, got {self.coarse_prior_weight}")
         if self.max_corrections < 0:
             raise ConfigError(f"fine_search.max_corrections must be >= 0, got {self.max_corrections}")
 
