@@ -269,8 +269,8 @@ def interpolate_field(grid: PoseGrid, field_: np.ndarray, vectors: np.ndarray, w
             w = w * (frac[k] if bit else 1.0 - frac[k])
             idx.append(np.minimum(lower[k] + bit, f.shape[k] - 1))
         value = f[tuple(idx)]
-        ok = np.isfinite(value) & (w > 0)
-        num += np.where(ok, w * np.where(ok, value, 0.0), 0.0)
+        ok = np.isfinite(value)
+        num += w * np.where(ok, value, 0.0)
         den += np.where(ok, w, 0.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         out = num / den
