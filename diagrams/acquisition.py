@@ -325,6 +325,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         "fine_best_reward": summary["best_reward"],
         "fine_best_score": summary["best_score"],
         "fine_coarse_prior_weight": scenario.fine_search.coarse_prior_weight,
+        "fine_turn_margin": scenario.fine_search.turn_margin,
         "sweep_frames": len(sweep),
         "sweep_lines": int(len(h.path_W.lines)),
         "compounding_s": compound_s if volume is not None else None,

@@ -35,7 +35,7 @@ from pydrake.systems.framework import LeafSystem
 
 from sonographer.geometry import PROBE_THICKNESS_M, PROBE_WIDTH_M
 from sonographer.planning.config import FineSearchConfig
-from sonographer.planning.fine_search import FineSearch, apply_offset, offset_pose
+from sonographer.planning.fine_search import FineSearch, apply_offset, choose_candidate, offset_pose
 from sonographer.planning.scan_path import ScanPath
 from sonographer.systems.probe_command import ProbeCommandPlan
 
@@ -271,7 +271,8 @@ class FineSearchSupervisor(LeafSystem):
     The search maximises the live reward, plus ``fine.coarse_prior_weight`` times the coarse planner's
     smoothed reward field interpolated at the search pose's R_z and R_x and the search centre's x, y
     (0 where the field has no valid cell) when that weight is positive; the candidate check compares
-    live rewards only.
+    live rewards only, in coarse-rank order: a later candidate is chosen only if its live reward beats the
+    incumbent's by more than ``fine.turn_margin`` (:func:`choose_candidate`).
 
     Args:
         sweep_plan: from :func:`make_sweep_plan` (times from 0 = the start of the simulation).
@@ -411,7 +412,7 @@ class FineSearchSupervisor(LeafSystem):
             box.extra_moves += 1
             self._approach(box, X_here, box.candidates[box.candidate_k])
         else:
-            best = int(np.argmax(box.candidate_rewards))
+            best = choose_candidate(box.candidate_rewards, self._fine.turn_margin)
             box.coarse_vector = box.candidates[best]
             box.candidates_done = True
             if best != box.candidate_k:
@@ -539,8 +540,9 @@ class FineSearchSupervisor(LeafSystem):
         context = self.GetMyContextFromRoot(root_context)
         s, box = self._s(context), self._b(context)
         searched = [h for h in box.history if "candidate" not in h]
-        weight = self._fine.coarse_prior_weight
-        best = max(searched, key=lambda h: h["reward"] + weight * h["prior"]) if searched else None
+        best = None
+        if searched and box.final_offset is not None:  # the live reward where the search chose to finish
+            best = next((h for h in searched if np.allclose(h["offset"], box.final_offset)), None)
         return {"phase": PHASES[int(s[_PHASE])], "fine_moves": int(s[_N_MOVES]),
                 "best_score": float(s[_BEST]) if np.isfinite(s[_BEST]) else None,
                 "best_reward": None if best is None else float(best["reward"]),
@@ -551,5 +553,6 @@ class FineSearchSupervisor(LeafSystem):
                                                                      if k < len(box.candidate_rewards) else None)}
                                for k, v in enumerate(box.candidates)],
                 "corrections": box.total_corrections,
-                "chosen_candidate": (int(np.argmax(box.candidate_rewards)) if box.candidate_rewards else 0),
+                "chosen_candidate": (choose_candidate(box.candidate_rewards, self._fine.turn_margin)
+                                     if box.candidate_rewards else 0),
                 "history": list(box.history)}

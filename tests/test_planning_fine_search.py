@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from sonographer.errors import ConfigError
-from sonographer.planning.fine_search import (FineSearchConfig, apply_offset, make_fine_search, offset_pose,
-                                              run_fine_search)
+from sonographer.planning.fine_search import (FineSearchConfig, apply_offset, beats, choose_candidate,
+                                              make_fine_search, offset_pose, run_fine_search)
 from sonographer.geometry import probe_vector_from_pose
 
 SCALE = np.array([0.008, 0.008, math.radians(8), math.radians(8)])
+# The accuracy tests use smooth rewards, so they turn the turn margin (meant for rough live rewards) off.
 
 
 def _bump(optimum):
@@ -26,7 +27,7 @@ def _err(search, optimum):
 
 def test_grid_visits_paper_grid_and_finds_nearest_node():
     optimum = np.array([0.0052, -0.0049, math.radians(-5.3), math.radians(9.6)])
-    search = run_fine_search(FineSearchConfig(strategy="grid"), _bump(optimum))
+    search = run_fine_search(FineSearchConfig(strategy="grid", turn_margin=0.0), _bump(optimum))
     assert search.n_moves == 625
     offsets = np.array([o for o, _ in search.history])
     np.testing.assert_allclose(np.unique(np.round(offsets[:, 0] * 1e3, 6)), [-10, -5, 0, 5, 10])
@@ -39,8 +40,8 @@ def test_grid_visits_paper_grid_and_finds_nearest_node():
 def test_fewer_moves_strategy_matches_grid_accuracy(strategy, seed):
     rng = np.random.default_rng(seed)
     optimum = rng.uniform(-1, 1, 4) * np.array([0.009, 0.009, math.radians(9), math.radians(9)])
-    grid = run_fine_search(FineSearchConfig(strategy="grid"), _bump(optimum))
-    fast = run_fine_search(FineSearchConfig(strategy=strategy), _bump(optimum))
+    grid = run_fine_search(FineSearchConfig(strategy="grid", turn_margin=0.0), _bump(optimum))
+    fast = run_fine_search(FineSearchConfig(strategy=strategy, turn_margin=0.0), _bump(optimum))
     grid_pos, grid_rot = _err(grid, optimum)
     pos, rot = _err(fast, optimum)
     assert fast.n_moves <= 0.25 * grid.n_moves
@@ -50,7 +51,7 @@ def test_fewer_moves_strategy_matches_grid_accuracy(strategy, seed):
 
 def test_search_stays_inside_box_and_counts_distinct_moves():
     optimum = np.array([0.03, -0.03, math.radians(30), math.radians(-30)])  # outside the box
-    search = run_fine_search(FineSearchConfig(strategy="pattern"), _bump(optimum))
+    search = run_fine_search(FineSearchConfig(strategy="pattern", turn_margin=0.0), _bump(optimum))
     offsets = np.array([o for o, _ in search.history])
     assert np.all(np.abs(offsets[:, :2]) <= 0.010 + 1e-12)
     assert np.all(np.abs(offsets[:, 2:]) <= math.radians(10) + 1e-12)
@@ -78,7 +79,45 @@ def test_apply_offset_moves_the_right_axes():
     np.testing.assert_allclose(probe_vector_from_pose(offset_pose(v, np.zeros(4))), v, atol=1e-12)
 
 
-@pytest.mark.parametrize("field, value", [("strategy", "random"), ("step_mm", 0.0), ("cycles", 0)])
+def test_beats_charges_the_margin_only_for_turns():
+    here = np.array([0.0, 0.0, 0.1, 0.0])
+    shifted, turned = np.array([0.005, 0.0, 0.1, 0.0]), np.array([0.0, 0.0, 0.1, 0.05])
+    assert beats(0.51, shifted, 0.5, here, turn_margin=0.1)       # a shift: any gain
+    assert not beats(0.5, shifted, 0.5, here, turn_margin=0.1)    # ties keep the incumbent
+    assert not beats(0.59, turned, 0.5, here, turn_margin=0.1)    # a turn: more than the margin
+    assert beats(0.61, turned, 0.5, here, turn_margin=0.1)
+    assert beats(0.51, turned, 0.5, here, turn_margin=0.0)
+
+
+def test_choose_candidate_in_coarse_rank_order():
+    assert choose_candidate([0.90, 0.95, 0.40], turn_margin=0.0) == 1
+    assert choose_candidate([0.90, 0.95, 0.40], turn_margin=0.05) == 0   # 0.05 is not more than 0.05
+    assert choose_candidate([0.60, 0.95, 0.99], turn_margin=0.05) == 1   # 0.99 does not beat 0.95 by 0.05
+    assert choose_candidate([0.60, 0.70, 0.99], turn_margin=0.05) == 2   # each switch pays the margin
+    assert choose_candidate([0.7, 0.7], turn_margin=0.0) == 0            # ties: the better coarse rank
+    with pytest.raises(ValueError):
+        choose_candidate([], turn_margin=0.0)
+
+
+def _tilted_plateau(offset):
+    """Flat in orientation up to a 0.04 bump at drx = +5 deg; a sharp peak in position at (2, -1) mm."""
+    position = float(np.exp(-((offset[0] - 0.002) ** 2 + (offset[1] + 0.001) ** 2) / 0.004 ** 2))
+    return position + 0.04 * float(np.isclose(offset[3], math.radians(5)))
+
+
+@pytest.mark.parametrize("strategy", ["grid", "pattern"])
+def test_turn_margin_keeps_orientation_against_small_gains_but_still_shifts(strategy):
+    free = run_fine_search(FineSearchConfig(strategy=strategy, turn_margin=0.0), _tilted_plateau)
+    assert math.isclose(math.degrees(free.best_offset[3]), 5.0, abs_tol=1e-6)  # the bump wins without a margin
+    kept = run_fine_search(FineSearchConfig(strategy=strategy, turn_margin=0.05), _tilted_plateau)
+    np.testing.assert_allclose(kept.best_offset[2:], [0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(kept.best_offset[:2], free.best_offset[:2], atol=0.0013)  # shifts as before
+    if strategy == "pattern":  # it refines below the grid step
+        assert abs(kept.best_offset[0] - 0.002) <= 0.0013 and abs(kept.best_offset[1] + 0.001) <= 0.0013
+
+
+@pytest.mark.parametrize("field, value", [("strategy", "random"), ("step_mm", 0.0), ("cycles", 0),
+                                          ("turn_margin", -0.1), ("turn_margin", float("nan"))])
 def test_bad_config_raises(field, value):
     config = FineSearchConfig(**{field: value})
     with pytest.raises(ConfigError, match=field.split("_")[0]):

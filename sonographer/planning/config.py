@@ -155,6 +155,10 @@ class FineSearchConfig:
             planner's smoothed reward field (from the compounded volume) interpolated at the search
             pose's R_z and R_x (at the search centre's x, y: the field is smoothed over millimetres, the
             live image resolves position better); 0 = the live reward alone, as the paper.
+        turn_margin: a pose that differs from the incumbent best in R_z or R_x replaces it only if its
+            score is higher by more than this (reward units; the candidate check compares live rewards
+            in coarse-rank order the same way); 0 = any improvement, as the paper.  See
+            :mod:`sonographer.planning.fine_search`.
     """
 
     strategy: str = "pattern"
@@ -173,6 +177,7 @@ class FineSearchConfig:
     correct_tol_mm: float = 0.4
     max_corrections: int = 3
     coarse_prior_weight: float = 2.0
+    turn_margin: float = 0.2
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for an unknown strategy or non-positive sizes."""
@@ -192,6 +197,8 @@ class FineSearchConfig:
             raise ConfigError(f"fine_search.correct_tol_mm must be positive, got {self.correct_tol_mm}")
         if not (math.isfinite(self.coarse_prior_weight) and self.coarse_prior_weight >= 0):
             raise ConfigError(f"fine_search.coarse_prior_weight must be >= 0, got {self.coarse_prior_weight}")
+        if not (math.isfinite(self.turn_margin) and self.turn_margin >= 0):
+            raise ConfigError(f"fine_search.turn_margin must be >= 0, got {self.turn_margin}")
         if self.max_corrections < 0:
             raise ConfigError(f"fine_search.max_corrections must be >= 0, got {self.max_corrections}")
 

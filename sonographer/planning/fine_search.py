@@ -9,11 +9,18 @@ offsets already visited are answered from a cache and cost no move.
 Strategies (``FineSearchConfig.strategy``):
 
 - ``grid``: the paper's exhaustive grid, +-10 mm in x and y and +-10 degrees in R_z and R_x in steps of
-  5 mm and 5 degrees: 5^4 = 625 moves.
+  5 mm and 5 degrees: 5^4 = 625 moves, the centre first.
 - ``pattern``: compass (pattern) search: poll the 8 neighbours at +-step along each axis, move to the
   best one if it improves, otherwise halve the step; stop when the step is below ``min_step``.  Starts at
   the grid's step and stays inside the grid's box.
 - ``golden``: coordinate-wise golden-section search over each axis's box in turn, ``cycles`` times.
+
+Turn margin (``FineSearchConfig.turn_margin``): a pose whose orientation (R_z, R_x) differs from the
+incumbent's replaces it only if its reward is higher by more than this margin; a pure shift needs any
+improvement.  The learned organ rewards are nearly flat over a few degrees about the long axis, so a
+small reward gain from a turn is more often speckle than a better plane.  The pattern search's polls and
+every strategy's final choice (``best_offset``) use this rule; so does the choice among the coarse
+candidates (:func:`choose_candidate`).
 
 Strategies are ask/tell objects so a Drake supervisor can drive them one image at a time::
 
@@ -49,6 +56,33 @@ def offset_pose(vector: np.ndarray, offset: np.ndarray) -> np.ndarray:
     return probe_pose_from_vector(*apply_offset(vector, offset))
 
 
+def _turns(a: np.ndarray, b: np.ndarray) -> bool:
+    """True when two search points (normalised or SI, same units) differ in R_z or R_x."""
+    return not np.allclose(a[2:], b[2:], atol=1e-9)
+
+
+def beats(value: float, point: np.ndarray, incumbent_value: float, incumbent_point: np.ndarray,
+          turn_margin: float) -> bool:
+    """Whether ``value`` at ``point`` replaces the incumbent: higher, by more than ``turn_margin`` when
+    the two points differ in orientation (points as search offsets, any consistent units)."""
+    margin = turn_margin if _turns(point, incumbent_point) else 0.0
+    return value > incumbent_value + margin
+
+
+def choose_candidate(live_rewards: list[float], turn_margin: float) -> int:
+    """Index of the coarse candidate to search from, given their live rewards in coarse-rank order (best
+    smoothed pose first): a later candidate replaces the incumbent only if its live reward is higher by
+    more than ``turn_margin`` (the candidates differ mainly in orientation; margin 0: the best live
+    reward, ties to the better coarse rank)."""
+    if not live_rewards:
+        raise ValueError("choose_candidate needs at least one live reward")
+    best = 0
+    for k in range(1, len(live_rewards)):
+        if live_rewards[k] > live_rewards[best] + turn_margin:
+            best = k
+    return best
+
+
 # Strategies are generators in normalised units (one unit = one grid step); they yield a point (4,) and
 # receive its reward.
 _Gen = Generator[np.ndarray, float, None]
@@ -57,6 +91,7 @@ _Gen = Generator[np.ndarray, float, None]
 def _grid(config: FineSearchConfig) -> _Gen:
     half = config.half_range_units()
     axes = [np.arange(-np.floor(h + 1e-9), np.floor(h + 1e-9) + 1) for h in half]
+    yield np.zeros(4)  # the centre first: it is the incumbent that a turn must beat by the margin
     for point in itertools.product(*axes):
         yield np.array(point, dtype=float)
 
@@ -79,7 +114,7 @@ def _pattern(config: FineSearchConfig) -> _Gen:
                 if np.allclose(point, center):
                     continue
                 value = yield point
-                if value > best_value:
+                if beats(value, point, best_value, best_point, config.turn_margin):
                     best_point, best_value, improved = point, value, True
         if improved:
             center, best = best_point, best_value
@@ -177,7 +212,7 @@ class FineSearch:
         self.n_moves += 1
         offset = point * self._scale
         self.history.append((offset, reward))
-        if reward > self.best_reward:
+        if beats(reward, offset, self.best_reward, self.best_offset, self.config.turn_margin):
             self.best_reward, self.best_offset = reward, offset
         self._advance(reward)
 
