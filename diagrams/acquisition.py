@@ -100,6 +100,12 @@ class AcquisitionHandles:
     visualizer: Any = None
 
 
+def with_kind_turn_margin(scenario: Scenario, kind: str) -> Scenario:
+    """The scenario with ``fine_search.turn_margin`` set for the phantom kind
+    (:meth:`FineSearchConfig.for_kind`)."""
+    return dataclasses.replace(scenario, fine_search=scenario.fine_search.for_kind(kind))
+
+
 def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | None = None,
                            video_period_s: float | None = 0.1, progress: bool = False):
     """Builds the acquisition Diagram.
@@ -128,6 +134,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
     im = scenario.imaging
     check_image_shape(scorer.image_shape, im.rows, im.cols, source="the live images (imaging.rows/cols)")
     phantom = get_phantom(scenario.phantom.name)
+    scenario = with_kind_turn_margin(scenario, phantom.kind)
     preset = get_preset(im.preset)
     live_geometry = ImageGeometry(depth_m=preset.depth_m, rows=im.rows, cols=im.cols)
 
@@ -255,7 +262,10 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         SonographerError: bad inputs (see :func:`MakeAcquisitionDiagram`); a coarse plan that finds no
             valid virtual slice (``DataError``).
     """
+    from sonographer.imaging.phantoms import get_phantom
+
     wall0 = time.perf_counter()
+    scenario = with_kind_turn_margin(scenario, get_phantom(scenario.phantom.name).kind)  # for the report too
     diagram, h = MakeAcquisitionDiagram(scenario, scorer, meshcat, X_WI_start, video_period_s,
                                         progress=False)
     build_s = time.perf_counter() - wall0

@@ -122,3 +122,23 @@ def test_bad_config_raises(field, value):
     config = FineSearchConfig(**{field: value})
     with pytest.raises(ConfigError, match=field.split("_")[0]):
         make_fine_search(config)
+
+
+def test_turn_margin_by_kind_applies_to_named_kinds_only():
+    fine = FineSearchConfig(turn_margin=0.05, turn_margin_by_kind={"kidney": 0.2})
+    assert fine.for_kind("kidney").turn_margin == 0.2
+    assert fine.for_kind("vessel") is fine and fine.for_kind("vessel").turn_margin == 0.05
+    defaults = FineSearchConfig()
+    assert [defaults.for_kind(k).turn_margin for k in ("vessel", "kidney", "heart")] == [0.0, 0.2, 0.2]
+    with pytest.raises(ConfigError, match="turn_margin_by_kind.heart"):
+        FineSearchConfig(turn_margin_by_kind={"heart": -1.0}).validate()
+
+
+def test_turn_margin_by_kind_loads_from_scenario_yaml(tmp_path):
+    from sonographer.scenario import load_scenario
+    path = tmp_path / "s.yaml"
+    path.write_text("fine_search:\n  turn_margin: 0.1\n  turn_margin_by_kind: {heart: 0.3}\n")
+    fine = load_scenario(str(path)).fine_search
+    # Drake's yaml_load_typed merges maps with the defaults: the kidney keeps its default 0.2.
+    assert fine.turn_margin == 0.1 and fine.turn_margin_by_kind == {"kidney": 0.2, "heart": 0.3}
+    assert fine.for_kind("vessel").turn_margin == 0.1 and fine.for_kind("heart").turn_margin == 0.3

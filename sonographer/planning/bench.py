@@ -131,8 +131,8 @@ def bench_fine_search(score, phantom_name: str = "vessel_seen", strategies=("gri
     truth = probe_vector_from_pose(phantom.target_pose_Ph())
     truth[2] = -0.0015
     rng = np.random.default_rng(seed)
-    fine = fine or FineSearchConfig()
-    out: dict = {"phantom": phantom_name, "n_starts": n_starts, "strategies": {}}
+    fine = (fine or FineSearchConfig()).for_kind(phantom.kind)
+    out: dict = {"phantom": phantom_name, "n_starts": n_starts, "turn_margin": fine.turn_margin, "strategies": {}}
     starts = []
     for _ in range(n_starts):
         v = truth.copy()

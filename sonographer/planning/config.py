@@ -5,6 +5,7 @@ scenario loader can use it.  Units: mm and degrees in field names, as everywhere
 No ``from __future__ import annotations`` here: ``yaml_load_typed`` reads the field types at run time.
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -158,7 +159,15 @@ class FineSearchConfig:
         turn_margin: a pose that differs from the incumbent best in R_z or R_x replaces it only if its
             score is higher by more than this (reward units; the candidate check compares live rewards
             in coarse-rank order the same way); 0 = any improvement, as the paper.  See
-            :mod:`sonographer.planning.fine_search`.
+            :mod:`sonographer.planning.fine_search`.  This is the margin for phantom kinds that
+            ``turn_margin_by_kind`` does not name.
+        turn_margin_by_kind: the turn margin per phantom kind ("vessel", "kidney", "heart"), which
+            :meth:`for_kind` applies.  A scenario's entries merge with these defaults (Drake's
+            ``yaml_load_typed`` keeps map defaults): set a kind to 0 to turn its margin off.  Default:
+            0.2 for the organs, whose learned rewards hardly
+            change over a few degrees about the long axis, and none for the vessel (0 then): in the
+            first four vessel trials of the 60-trial experiment a margin of 0.2 raised e_d from
+            0.52 / 0.10 / 0.83 / 1.98 mm to 1.63 / 2.40 / 2.14 / 1.98 mm.
     """
 
     strategy: str = "pattern"
@@ -177,7 +186,8 @@ class FineSearchConfig:
     correct_tol_mm: float = 0.4
     max_corrections: int = 3
     coarse_prior_weight: float = 2.0
-    turn_margin: float = 0.2
+    turn_margin: float = 0.0
+    turn_margin_by_kind: dict[str, float] = field(default_factory=lambda: {"kidney": 0.2, "heart": 0.2})
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for an unknown strategy or non-positive sizes."""
@@ -199,8 +209,18 @@ class FineSearchConfig:
             raise ConfigError(f"fine_search.coarse_prior_weight must be >= 0, got {self.coarse_prior_weight}")
         if not (math.isfinite(self.turn_margin) and self.turn_margin >= 0):
             raise ConfigError(f"fine_search.turn_margin must be >= 0, got {self.turn_margin}")
+        for kind, margin in self.turn_margin_by_kind.items():
+            if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0):
+                raise ConfigError(f"fine_search.turn_margin_by_kind.{kind} must be a number >= 0, got {margin}")
         if self.max_corrections < 0:
             raise ConfigError(f"fine_search.max_corrections must be >= 0, got {self.max_corrections}")
+
+    def for_kind(self, kind: str) -> "FineSearchConfig":
+        """A copy whose ``turn_margin`` is ``turn_margin_by_kind[kind]`` when that names ``kind`` (the
+        phantom's kind, :attr:`sonographer.imaging.phantoms.Phantom.kind`); otherwise this config."""
+        if kind not in self.turn_margin_by_kind:
+            return self
+        return dataclasses.replace(self, turn_margin=float(self.turn_margin_by_kind[kind]))
 
     def scale(self) -> np.ndarray:
         """(4,) SI size of one unit of the normalised search space (one grid step): m, m, rad, rad."""
