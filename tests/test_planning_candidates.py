@@ -234,3 +234,22 @@ def test_supervisor_adds_the_coarse_prior_to_the_live_reward():
     # A diagram that gives the supervisor no coarse result while the prior is on: a clear error.
     with pytest.raises(RuntimeError, match="coarse_prior_weight > 0 needs the coarse planner's coarse_result"):
         _run_supervisor(cand, np.array([0.550, 0.0]), FineSearchConfig(settle_s=0.05, coarse_prior_weight=1.0))
+
+
+def test_supervisor_candidate_check_keeps_the_coarse_rank_within_the_turn_margin():
+    # Candidate 0 (the best smoothed pose) is 2 mm from the live optimum, candidate 1 (turned 5 deg) is
+    # 0.5 mm from it: live rewards 0.895 and 0.993.  Without a margin the live check takes candidate 1;
+    # with a margin of 0.2 a gain of 0.1 does not overturn the coarse rank.
+    p_star = np.array([0.550, 0.0])
+    cands = [np.array([0.552, 0.0, SURFACE_Z, 0.0, 0.0, 0.0]),
+             np.array([0.5505, 0.0, SURFACE_Z, 0.0, 0.0, math.radians(5)])]
+    chosen = {}
+    for margin in (0.0, 0.2):
+        fine = FineSearchConfig(max_moves=2, settle_s=0.05, coarse_prior_weight=0.0, turn_margin=margin)
+        summary, _ = _run_supervisor(cands, p_star, fine)
+        rewards = [c["live_reward"] for c in summary["candidates"]]
+        assert rewards[0] == pytest.approx(math.exp(-(2 / 6) ** 2), abs=0.03)
+        assert rewards[1] == pytest.approx(math.exp(-(0.5 / 6) ** 2), abs=0.03)
+        chosen[margin] = summary["chosen_candidate"]
+        np.testing.assert_allclose(summary["coarse_vector"], cands[chosen[margin]])
+    assert chosen == {0.0: 1, 0.2: 0}
