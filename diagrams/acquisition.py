@@ -100,12 +100,6 @@ class AcquisitionHandles:
     visualizer: Any = None
 
 
-def with_kind_turn_margin(scenario: Scenario, kind: str) -> Scenario:
-    """The scenario with ``fine_search.turn_margin`` set for the phantom kind
-    (:meth:`FineSearchConfig.for_kind`)."""
-    return dataclasses.replace(scenario, fine_search=scenario.fine_search.for_kind(kind))
-
-
 def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | None = None,
                            video_period_s: float | None = 0.1, progress: bool = False):
     """Builds the acquisition Diagram.
@@ -134,7 +128,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
     im = scenario.imaging
     check_image_shape(scorer.image_shape, im.rows, im.cols, source="the live images (imaging.rows/cols)")
     phantom = get_phantom(scenario.phantom.name)
-    scenario = with_kind_turn_margin(scenario, phantom.kind)
+    scenario = dataclasses.replace(scenario, fine_search=scenario.fine_search.for_kind(phantom.kind))
     preset = get_preset(im.preset)
     live_geometry = ImageGeometry(depth_m=preset.depth_m, rows=im.rows, cols=im.cols)
 
@@ -262,10 +256,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         SonographerError: bad inputs (see :func:`MakeAcquisitionDiagram`); a coarse plan that finds no
             valid virtual slice (``DataError``).
     """
-    from sonographer.imaging.phantoms import get_phantom
-
     wall0 = time.perf_counter()
-    scenario = with_kind_turn_margin(scenario, get_phantom(scenario.phantom.name).kind)  # for the report too
     diagram, h = MakeAcquisitionDiagram(scenario, scorer, meshcat, X_WI_start, video_period_s,
                                         progress=False)
     build_s = time.perf_counter() - wall0
@@ -335,7 +326,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         "fine_best_reward": summary["best_reward"],
         "fine_best_score": summary["best_score"],
         "fine_coarse_prior_weight": scenario.fine_search.coarse_prior_weight,
-        "fine_turn_margin": scenario.fine_search.turn_margin,
+        "fine_turn_margin": scenario.fine_search.for_kind(h.phantom.kind).turn_margin,
         "sweep_frames": len(sweep),
         "sweep_lines": int(len(h.path_W.lines)),
         "compounding_s": compound_s if volume is not None else None,

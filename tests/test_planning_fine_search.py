@@ -132,6 +132,14 @@ def test_turn_margin_by_kind_applies_to_named_kinds_only():
     assert [defaults.for_kind(k).turn_margin for k in ("vessel", "kidney", "heart")] == [0.0, 0.2, 0.2]
     with pytest.raises(ConfigError, match="turn_margin_by_kind.heart"):
         FineSearchConfig(turn_margin_by_kind={"heart": -1.0}).validate()
+    with pytest.raises(ConfigError, match="unknown phantom kind 'kidny'"):
+        FineSearchConfig(turn_margin_by_kind={"kidny": 0.2}).validate()
+
+
+def test_every_built_in_phantom_kind_may_be_named_in_turn_margin_by_kind():
+    from sonographer.imaging.phantoms import get_phantom, list_phantoms
+    from sonographer.planning.config import PHANTOM_KINDS
+    assert {get_phantom(name).kind for name in list_phantoms(include_calibration=True)} <= set(PHANTOM_KINDS)
 
 
 def test_turn_margin_by_kind_loads_from_scenario_yaml(tmp_path):

@@ -14,6 +14,9 @@ import numpy as np
 from sonographer.errors import ConfigError
 
 STRATEGIES = ("grid", "pattern", "golden")
+# The phantom kinds (``Phantom.kind``) that ``fine_search.turn_margin_by_kind`` may name; a test checks
+# that every built-in phantom's kind is here.
+PHANTOM_KINDS = ("vessel", "kidney", "heart", "calibration")
 
 
 @dataclass
@@ -164,10 +167,10 @@ class FineSearchConfig:
         turn_margin_by_kind: the turn margin per phantom kind ("vessel", "kidney", "heart"), which
             :meth:`for_kind` applies.  A scenario's entries merge with these defaults (Drake's
             ``yaml_load_typed`` keeps map defaults): set a kind to 0 to turn its margin off.  Default:
-            0.2 for the organs, whose learned rewards hardly
-            change over a few degrees about the long axis, and none for the vessel (0 then): in the
-            first four vessel trials of the 60-trial experiment a margin of 0.2 raised e_d from
-            0.52 / 0.10 / 0.83 / 1.98 mm to 1.63 / 2.40 / 2.14 / 1.98 mm.
+            0.2 for the organs, whose learned rewards hardly change over a few degrees about the long
+            axis, and none for the vessel (0 then): in the first four vessel trials of the 60-trial
+            experiment a margin of 0.2 raised e_d from 0.52 / 0.10 / 0.83 / 1.98 mm to 1.63 / 2.40 /
+            2.14 / 1.98 mm.
     """
 
     strategy: str = "pattern"
@@ -210,6 +213,9 @@ class FineSearchConfig:
         if not (math.isfinite(self.turn_margin) and self.turn_margin >= 0):
             raise ConfigError(f"fine_search.turn_margin must be >= 0, got {self.turn_margin}")
         for kind, margin in self.turn_margin_by_kind.items():
+            if kind not in PHANTOM_KINDS:
+                raise ConfigError(f"fine_search.turn_margin_by_kind names an unknown phantom kind '{kind}'; "
+                                  f"known: {', '.join(PHANTOM_KINDS)}")
             if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0):
                 raise ConfigError(f"fine_search.turn_margin_by_kind.{kind} must be a number >= 0, got {margin}")
         if self.max_corrections < 0:
