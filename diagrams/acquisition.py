@@ -310,6 +310,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         "e_d_mm": None, "e_r_deg": None, "e_3d_mm": None}
     # The safety stop acts on the force magnitude, so report that (not only the component along z_I).
     forces = np.linalg.norm(h.loggers["wrench"].FindLog(context).data()[3:6], axis=0)
+    kind_fine = scenario.fine_search.for_kind(h.phantom.kind)
     sweep = h.recorder.sequence(context)
     video = h.video.sequence(context) if h.video is not None else None
     report: dict[str, Any] = {
@@ -326,7 +327,8 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         "fine_best_reward": summary["best_reward"],
         "fine_best_score": summary["best_score"],
         "fine_coarse_prior_weight": scenario.fine_search.coarse_prior_weight,
-        "fine_turn_margin": scenario.fine_search.for_kind(h.phantom.kind).turn_margin,
+        "fine_turn_margin": kind_fine.turn_margin,
+        "fine_coarse_prior_position": kind_fine.coarse_prior_position,
         "sweep_frames": len(sweep),
         "sweep_lines": int(len(h.path_W.lines)),
         "compounding_s": compound_s if volume is not None else None,

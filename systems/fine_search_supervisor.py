@@ -270,7 +270,8 @@ class FineSearchSupervisor(LeafSystem):
 
     The search maximises the live reward, plus ``fine.coarse_prior_weight`` times the coarse planner's
     smoothed reward field interpolated at the search pose's R_z and R_x and the search centre's x, y
-    (0 where the field has no valid cell) when that weight is positive; the candidate check compares
+    (at the search pose's own x, y too with ``fine.coarse_prior_position``; 0 where the field has no
+    valid cell) when that weight is positive; the candidate check compares
     live rewards only, in coarse-rank order: a later candidate is chosen only if its live reward beats the
     incumbent's by more than ``fine.turn_margin`` (:func:`choose_candidate`).
 
@@ -330,14 +331,19 @@ class FineSearchSupervisor(LeafSystem):
 
     def _prior(self, box: _Box, offset: np.ndarray) -> float:
         """The coarse smoothed reward at the search pose's orientation ``offset[2:]`` and the search
-        centre's position (0 where it has no valid cell, and when the prior is off).
+        centre's position, or at the whole search pose when ``fine.coarse_prior_position`` (0 where the
+        field has no valid cell, and when the prior is off).
 
-        Orientation only: the moving window of the coarse planner shifts the smoothed optimum by
-        millimetres (a 3 x 3 cell window is 9 mm wide), and the live image resolves position far better
-        (measured: a position prior moved the vessel's plane 1-2 mm off it)."""
+        Orientation only by default: the moving window of the coarse planner shifts the smoothed optimum
+        by millimetres (a 3 x 3 cell window is 9 mm wide), and the vessel's live image resolves position
+        far better (measured: a position prior moved the vessel's plane 1-2 mm off it); the kidney's
+        live reward does not (see :class:`FineSearchConfig`)."""
         if box.prior is None:
             return 0.0
-        turned = np.array([0.0, 0.0, offset[2], offset[3]])
+        if self._fine.coarse_prior_position:
+            turned = np.asarray(offset, dtype=float)
+        else:
+            turned = np.array([0.0, 0.0, offset[2], offset[3]])
         value = float(box.prior.smoothed_at(apply_offset(box.coarse_vector, turned)[None])[0])
         return value if math.isfinite(value) else 0.0
 

@@ -229,6 +229,11 @@ def test_supervisor_adds_the_coarse_prior_to_the_live_reward():
             assert summary["best_score"] == pytest.approx(summary["best_reward"])
     assert abs(ends[0.0][0] - 0.550) < 0.0015 and abs(ends[0.0][1]) < 1e-9
     assert abs(ends[3.0][0] - 0.550) < 0.0015 and abs(ends[3.0][1] - 0.1) < math.radians(1.5)
+    # With coarse_prior_position the prior is read at the search pose's own x too: the search ends
+    # at the prior's x (0.560 m, worth up to 3 in score against the live reward's 1) and its R_z.
+    fine = FineSearchConfig(settle_s=0.05, range_deg=10.0, coarse_prior_weight=3.0, coarse_prior_position=True)
+    summary, X_meas = _run_supervisor(cand, np.array([0.550, 0.0]), fine, prior=PeakPrior(0.560, 0.1))
+    assert abs(X_meas[0, 3] - 0.560) < 0.0015 and abs(summary["final_offset"][2] - 0.1) < math.radians(1.5)
     with pytest.raises(ConfigError, match="coarse_prior_weight"):
         FineSearchConfig(coarse_prior_weight=-1.0).validate()
     # A diagram that gives the supervisor no coarse result while the prior is on: a clear error.

@@ -150,3 +150,29 @@ def test_turn_margin_by_kind_loads_from_scenario_yaml(tmp_path):
     # Drake's yaml_load_typed merges maps with the defaults: the kidney keeps its default 0.2.
     assert fine.turn_margin == 0.1 and fine.turn_margin_by_kind == {"kidney": 0.2, "heart": 0.3}
     assert fine.for_kind("vessel").turn_margin == 0.1 and fine.for_kind("heart").turn_margin == 0.3
+
+
+def test_coarse_prior_position_by_kind_applies_to_named_kinds_only():
+    fine = FineSearchConfig(coarse_prior_position_by_kind={"heart": True}, turn_margin_by_kind={})
+    assert fine.for_kind("heart").coarse_prior_position is True
+    assert fine.for_kind("kidney") is fine and fine.for_kind("kidney").coarse_prior_position is False
+    defaults = FineSearchConfig()
+    assert [defaults.for_kind(k).coarse_prior_position for k in ("vessel", "kidney", "heart")] == [False, True, False]
+    # Both per-kind maps apply together.
+    kidney = defaults.for_kind("kidney")
+    assert kidney.turn_margin == 0.2 and kidney.coarse_prior_position is True
+    with pytest.raises(ConfigError, match="unknown phantom kind 'kidny'"):
+        FineSearchConfig(coarse_prior_position_by_kind={"kidny": True}).validate()
+    with pytest.raises(ConfigError, match="coarse_prior_position_by_kind.kidney must be true or false"):
+        FineSearchConfig(coarse_prior_position_by_kind={"kidney": 1.0}).validate()
+    with pytest.raises(ConfigError, match="coarse_prior_position must be true or false"):
+        FineSearchConfig(coarse_prior_position="yes").validate()
+
+
+def test_coarse_prior_position_by_kind_loads_from_scenario_yaml(tmp_path):
+    from sonographer.scenario import load_scenario
+    path = tmp_path / "s.yaml"
+    path.write_text("fine_search:\n  coarse_prior_position_by_kind: {kidney: false, heart: true}\n")
+    fine = load_scenario(str(path)).fine_search
+    assert fine.coarse_prior_position_by_kind == {"kidney": False, "heart": True}
+    assert [fine.for_kind(k).coarse_prior_position for k in ("vessel", "kidney", "heart")] == [False, False, True]

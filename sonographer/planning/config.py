@@ -159,6 +159,17 @@ class FineSearchConfig:
             planner's smoothed reward field (from the compounded volume) interpolated at the search
             pose's R_z and R_x (at the search centre's x, y: the field is smoothed over millimetres, the
             live image resolves position better); 0 = the live reward alone, as the paper.
+        coarse_prior_position: read the prior at the search pose's own x, y as well, so that it also
+            weighs shifts (the field then pulls the position towards the smoothed optimum).  This is the
+            setting for phantom kinds that ``coarse_prior_position_by_kind`` does not name.
+        coarse_prior_position_by_kind: ``coarse_prior_position`` per phantom kind, which
+            :meth:`for_kind` applies (merged with the defaults like ``turn_margin_by_kind``).  Default:
+            on for the kidney, whose learned live reward is flat within about 0.01 over 2-3 mm, where
+            the compounded volume's smoothed field is not: in the fourth session's 60-trial run the
+            kidney's chosen coarse candidates were 1.38 mm from the standard pose on average and the
+            live search moved them to 2.35 mm.  Off for the vessel (a position prior moved its plane
+            1-2 mm off the centreline, third session) and the heart (its live search improved on the
+            candidates' position: 2.6 -> 1.98 mm).
         turn_margin: a pose that differs from the incumbent best in R_z or R_x replaces it only if its
             score is higher by more than this (reward units; the candidate check compares live rewards
             in coarse-rank order the same way); 0 = any improvement, as the paper.  See
@@ -191,6 +202,8 @@ class FineSearchConfig:
     coarse_prior_weight: float = 2.0
     turn_margin: float = 0.0
     turn_margin_by_kind: dict[str, float] = field(default_factory=lambda: {"kidney": 0.2, "heart": 0.2})
+    coarse_prior_position: bool = False
+    coarse_prior_position_by_kind: dict[str, bool] = field(default_factory=lambda: {"kidney": True})
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for an unknown strategy or non-positive sizes."""
@@ -218,15 +231,29 @@ class FineSearchConfig:
                                   f"known: {', '.join(PHANTOM_KINDS)}")
             if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0):
                 raise ConfigError(f"fine_search.turn_margin_by_kind.{kind} must be a number >= 0, got {margin}")
+        if not isinstance(self.coarse_prior_position, bool):
+            raise ConfigError(f"fine_search.coarse_prior_position must be true or false, got {self.coarse_prior_position!r}")
+        for kind, flag in self.coarse_prior_position_by_kind.items():
+            if kind not in PHANTOM_KINDS:
+                raise ConfigError(f"fine_search.coarse_prior_position_by_kind names an unknown phantom kind "
+                                  f"'{kind}'; known: {', '.join(PHANTOM_KINDS)}")
+            if not isinstance(flag, bool):
+                raise ConfigError(f"fine_search.coarse_prior_position_by_kind.{kind} must be true or false, "
+                                  f"got {flag!r}")
         if self.max_corrections < 0:
             raise ConfigError(f"fine_search.max_corrections must be >= 0, got {self.max_corrections}")
 
     def for_kind(self, kind: str) -> "FineSearchConfig":
-        """A copy whose ``turn_margin`` is ``turn_margin_by_kind[kind]`` when that names ``kind`` (the
-        phantom's kind, :attr:`sonographer.imaging.phantoms.Phantom.kind`); otherwise this config."""
-        if kind not in self.turn_margin_by_kind:
-            return self
-        return dataclasses.replace(self, turn_margin=float(self.turn_margin_by_kind[kind]))
+        """This config for a phantom of ``kind`` (:attr:`sonographer.imaging.phantoms.Phantom.kind`): a
+        copy whose ``turn_margin`` is ``turn_margin_by_kind[kind]`` and whose ``coarse_prior_position``
+        is ``coarse_prior_position_by_kind[kind]`` where those maps name ``kind``; this config itself
+        when neither does."""
+        changes: dict = {}
+        if kind in self.turn_margin_by_kind:
+            changes["turn_margin"] = float(self.turn_margin_by_kind[kind])
+        if kind in self.coarse_prior_position_by_kind:
+            changes["coarse_prior_position"] = bool(self.coarse_prior_position_by_kind[kind])
+        return dataclasses.replace(self, **changes) if changes else self
 
     def scale(self) -> np.ndarray:
         """(4,) SI size of one unit of the normalised search space (one grid step): m, m, rad, rad."""
