@@ -13,6 +13,9 @@ code)::
     calibration: optional {"low", "high", ...}: raw rewards mapped to 0 and 1 (``sonographer reward calibrate``)
     training_state: optional, only while training runs (current weights, optimizers, step, RNG states),
                     so that an interrupted ``sonographer train`` resumes; dropped from the final file.
+    ensemble_states: optional (format version 2), the weights of further members of a seed ensemble
+                    (``sonographer reward ensemble``): same method and architecture; the reward is the
+                    mean of the members' rewards (``model_state`` is the first member).
 
 :func:`load_checkpoint` turns every problem into a one-line :class:`~sonographer.errors.DataError`: a
 missing, truncated or corrupt file, a file that is not a reward checkpoint, a newer format, or weights that
@@ -35,7 +38,7 @@ from sonographer.models.networks import METHODS, NetworkConfig, build_model
 from sonographer.reporting import atomic_write_bytes
 
 FORMAT = "sonographer-reward-checkpoint"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2          # version 2 added ``ensemble_states``; single models are still written as 1
 
 
 @dataclass
@@ -53,12 +56,27 @@ class Checkpoint:
     calibration: dict | None = None
     sonographer_version: str = __version__
     path: Path | None = None
+    ensemble_states: list[dict[str, torch.Tensor]] = field(default_factory=list)
+
+    @property
+    def n_members(self) -> int:
+        """How many weight sets the reward averages (1 for a single model)."""
+        return 1 + len(self.ensemble_states)
 
     def build_model(self, device: str | torch.device = "cpu") -> torch.nn.Module:
-        """The model with its weights loaded, in eval mode; DataError when the weights do not fit."""
-        model = build_model(self.method, self.network)
-        load_state(model, self.model_state, self.path)
-        return model.to(device).eval()
+        """The (first member's) model with its weights loaded, in eval mode; DataError when the weights
+        do not fit."""
+        return self.build_models(device)[0]
+
+    def build_models(self, device: str | torch.device = "cpu") -> list[torch.nn.Module]:
+        """Every member's model (one for a single checkpoint), in eval mode; DataError when weights do
+        not fit the recorded architecture."""
+        models = []
+        for state in [self.model_state, *self.ensemble_states]:
+            model = build_model(self.method, self.network)
+            load_state(model, state, self.path)
+            models.append(model.to(device).eval())
+        return models
 
 
 def load_state(model: torch.nn.Module, state: dict[str, torch.Tensor], path: Path | None = None) -> None:
@@ -79,7 +97,7 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: Checkpoint) -> Path:
     """Writes ``checkpoint`` atomically (temporary file + rename); returns the path."""
     payload = {
         "format": FORMAT,
-        "format_version": FORMAT_VERSION,
+        "format_version": FORMAT_VERSION if checkpoint.ensemble_states else 1,
         "sonographer_version": __version__,
         "method": checkpoint.method,
         "network": checkpoint.network.to_dict(),
@@ -93,6 +111,9 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: Checkpoint) -> Path:
         payload["training_state"] = checkpoint.training_state
     if checkpoint.calibration is not None:
         payload["calibration"] = dict(checkpoint.calibration)
+    if checkpoint.ensemble_states:
+        payload["ensemble_states"] = [{k: v.detach().cpu() for k, v in state.items()}
+                                      for state in checkpoint.ensemble_states]
     buffer = io.BytesIO()
     torch.save(payload, buffer)
     return atomic_write_bytes(path, buffer.getvalue())
@@ -125,10 +146,46 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
                             model_state=payload["model_state"], train=payload.get("train", {}),
                             distance=payload.get("distance"), info=payload.get("info", {}),
                             training_state=payload.get("training_state"), calibration=payload.get("calibration"),
-                            sonographer_version=str(payload.get("sonographer_version", "")), path=path)
+                            sonographer_version=str(payload.get("sonographer_version", "")), path=path,
+                            ensemble_states=list(payload.get("ensemble_states", [])))
     # Check the weights against the architecture now, so that a mismatch fails at load time.
-    checkpoint.build_model()
+    checkpoint.build_models()
     return checkpoint
+
+
+def make_ensemble(members: list[Checkpoint]) -> Checkpoint:
+    """One checkpoint whose reward is the mean of ``members``' rewards (a seed ensemble).
+
+    The members must be finished single models of one method, architecture and image size (DataError
+    otherwise).  The ensemble keeps the first member's training config and distance, records every
+    member's path, training demonstrations and validation figure in ``info["members"]``, takes the union
+    of their training demonstrations (what ``sonographer reward calibrate`` fits on), and has no
+    calibration: the members' calibrations do not apply to the mean; calibrate the ensemble itself."""
+    if len(members) < 2:
+        raise DataError(f"an ensemble needs at least two checkpoints, got {len(members)}")
+    first = members[0]
+    for m in members:
+        where = f"checkpoint {m.path}"
+        if m.training_state is not None:
+            raise DataError(f"{where} is an unfinished training run; finish it before ensembling")
+        if m.ensemble_states:
+            raise DataError(f"{where} is already an ensemble; give its members instead")
+        if m.method != first.method:
+            raise DataError(f"{where} is {m.method}, {first.path} is {first.method}: ensemble one method")
+        if m.network.to_dict() != first.network.to_dict() or tuple(m.image_shape) != tuple(first.image_shape):
+            raise DataError(f"{where} has another architecture or image size than {first.path} "
+                            f"({m.network.to_dict()}, {list(m.image_shape)} vs {first.network.to_dict()}, "
+                            f"{list(first.image_shape)})")
+    train_demos = sorted({name for m in members for name in m.info.get("train_demonstrations", [])})
+    info = {"ensemble": True, "train_demonstrations": train_demos,
+            "members": [{"path": str(m.path) if m.path else None,
+                         "train_demonstrations": m.info.get("train_demonstrations", []),
+                         "validation_demonstrations": m.info.get("validation_demonstrations", []),
+                         "best_validation_spearman": m.info.get("best_validation_spearman"),
+                         "seed": m.train.get("seed")} for m in members]}
+    return Checkpoint(method=first.method, network=first.network, image_shape=tuple(first.image_shape),
+                      model_state=first.model_state, train=dict(first.train), distance=first.distance,
+                      info=info, ensemble_states=[m.model_state for m in members[1:]])
 
 
 def check_compatible(checkpoint: Checkpoint, method: str, network: NetworkConfig,

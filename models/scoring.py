@@ -58,7 +58,7 @@ class RewardScorer:
                  calibrated: bool = True):
         self.checkpoint = checkpoint
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
-        self.model = checkpoint.build_model(self.device)
+        self.models = checkpoint.build_models(self.device)   # one, or the members of a seed ensemble
         self.batch_size = int(batch_size)
         self.image_shape: tuple[int, int] = tuple(checkpoint.image_shape)
         self.method = checkpoint.method
@@ -80,7 +80,8 @@ class RewardScorer:
         return apply_calibration(raw, self.calibration)
 
     def raw_score(self, images: np.ndarray) -> np.ndarray:
-        """The network's own rewards in [0, 1], float64 (N,) (no calibration)."""
+        """The network's own rewards in [0, 1], float64 (N,) (no calibration; the members' mean for an
+        ensemble)."""
         images = np.asarray(images)
         if images.ndim == 2:
             images = images[None]
@@ -92,7 +93,8 @@ class RewardScorer:
             for start in range(0, len(images), self.batch_size):
                 chunk = images[start: start + self.batch_size]
                 x = preprocess_images(chunk, self.checkpoint.network).to(self.device)
-                out[start: start + len(chunk)] = self.model.reward(x).double().cpu().numpy()
+                rewards = [model.reward(x) for model in self.models]
+                out[start: start + len(chunk)] = torch.stack(rewards).mean(0).double().cpu().numpy()
         return out
 
     def __call__(self, images: np.ndarray) -> np.ndarray:

@@ -1,9 +1,12 @@
-"""``sonographer reward evaluate`` and the benchmarks ``sonographer bench mine`` / ``sonographer bench reward``.
+"""``sonographer reward evaluate | calibrate | ensemble`` and the benchmarks ``sonographer bench mine`` /
+``sonographer bench reward``.
 
 Examples::
 
     sonographer reward evaluate --model models/checkpoints/mi_gpsr_vessel.pt --demos runs/demos/vessel_unseen \\
         --report eval.json --plot eval.png
+    sonographer reward ensemble --models s0.pt s1.pt s2.pt --out ens.pt
+    sonographer reward calibrate --model ens.pt --demos runs/demos_station/heart_seen --out ens.cal.pt
     sonographer bench mine --report bench_mine.json
     sonographer bench reward --model models/checkpoints/mi_gpsr_vessel.pt --report bench_reward.json
 """
@@ -14,7 +17,7 @@ import sys
 
 
 def register(subparsers) -> None:
-    """Adds ``sonographer reward evaluate``."""
+    """Adds ``sonographer reward evaluate``, ``calibrate`` and ``ensemble``."""
     parser = subparsers.add_parser("reward", help="evaluate a trained reward network on demonstrations")
     sub = parser.add_subparsers(dest="reward_command", metavar="ACTION")
     parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
@@ -42,6 +45,14 @@ def register(subparsers) -> None:
                      help="fraction of nearest / farthest frames whose median raw reward maps to 1 / 0 (default 0.1)")
     cal.add_argument("--report", default=None, help="write the JSON report here")
     cal.set_defaults(func=run_calibrate)
+    ens = sub.add_parser("ensemble", help="combine checkpoints of one method and architecture into a seed ensemble",
+                         description="Write one checkpoint whose reward is the mean of the members' raw rewards "
+                                     "(e.g. the same training run with --seed 0, 1, 2). The ensemble has no "
+                                     "calibration: run 'sonographer reward calibrate' on it.")
+    ens.add_argument("--models", nargs="+", required=True, metavar="CKPT", help="two or more reward checkpoints")
+    ens.add_argument("--out", required=True, help="the ensemble checkpoint to write (not one of --models)")
+    ens.add_argument("--report", default=None, help="write the JSON report here")
+    ens.set_defaults(func=run_ensemble)
 
 
 def register_bench(bench_subparsers) -> None:
@@ -141,6 +152,24 @@ def run_calibrate(args) -> int:
           f"wrote {args.out}")
     if args.report:
         write_json_report(args.report, {"model": str(args.model), "out": str(args.out), "calibration": c})
+    return 0
+
+
+def run_ensemble(args) -> int:
+    from sonographer.models.checkpoint import load_checkpoint, make_ensemble, save_checkpoint
+    from sonographer.reporting import check_output_path, write_json_report
+
+    check_output_path(args.out, args.models)
+    if args.report:
+        check_output_path(args.report, [*args.models, args.out])
+    ensemble = make_ensemble([load_checkpoint(path) for path in args.models])
+    save_checkpoint(args.out, ensemble)
+    print(f"ensemble of {ensemble.n_members} {ensemble.method} checkpoints "
+          f"({len(ensemble.info['train_demonstrations'])} training demonstrations in all); wrote {args.out}")
+    if args.report:
+        write_json_report(args.report, {"out": str(args.out), "method": ensemble.method,
+                                        "members": ensemble.info["members"],
+                                        "train_demonstrations": ensemble.info["train_demonstrations"]})
     return 0
 
 

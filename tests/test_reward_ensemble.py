@@ -1,0 +1,66 @@
+"""Seed ensembles of reward checkpoints: the mean of the members' rewards, saved and loaded as one
+checkpoint (format version 2), refused when the members do not match; ``sonographer reward ensemble``."""
+
+import numpy as np
+import pytest
+import torch
+
+from sonographer.cli import main
+from sonographer.errors import DataError
+from sonographer.models.checkpoint import Checkpoint, load_checkpoint, make_ensemble, save_checkpoint
+from sonographer.models.networks import NetworkConfig, build_model
+from sonographer.models.scoring import RewardScorer
+
+NET = NetworkConfig(image_size=(16, 16), channels=(4, 8), latent_dim=4, reward_hidden=(8,))
+
+
+def _member(tmp_path, seed, net=NET, method="mi-gpsr", demos=("a", "b")):
+    torch.manual_seed(seed)
+    path = tmp_path / f"m{seed}_{method}_{net.channels[-1]}.pt"
+    info = {"train_demonstrations": list(demos), "best_validation_spearman": 0.5 + seed / 10}
+    save_checkpoint(path, Checkpoint(method, net, (32, 32), build_model(method, net).state_dict(),
+                                     train={"seed": seed}, info=info, calibration={"low": 0.1, "high": 0.9}))
+    return path
+
+
+def test_ensemble_scores_the_mean_of_its_members_and_round_trips(tmp_path):
+    paths = [_member(tmp_path, s, demos=("a", "b") if s == 0 else ("b", "c")) for s in (0, 1, 2)]
+    images = np.random.default_rng(0).integers(0, 256, (10, 32, 32), dtype=np.uint8)
+    members = [RewardScorer.from_checkpoint(p, device="cpu").raw_score(images) for p in paths]
+    assert np.ptp(np.array(members), axis=0).max() > 1e-3  # the members differ, so the mean is a real test
+    out = tmp_path / "ens.pt"
+    save_checkpoint(out, make_ensemble([load_checkpoint(p) for p in paths]))
+    assert torch.load(out, weights_only=True)["format_version"] == 2
+    assert torch.load(paths[0], weights_only=True)["format_version"] == 1  # single models stay version 1
+    loaded = load_checkpoint(out)
+    assert loaded.n_members == 3 and loaded.calibration is None
+    assert loaded.info["train_demonstrations"] == ["a", "b", "c"]
+    assert [m["seed"] for m in loaded.info["members"]] == [0, 1, 2]
+    scorer = RewardScorer(loaded, device="cpu", batch_size=4)
+    np.testing.assert_allclose(scorer.score(images), np.mean(members, axis=0), atol=1e-6)
+
+
+def test_ensemble_refuses_members_that_do_not_match(tmp_path):
+    a = load_checkpoint(_member(tmp_path, 0))
+    with pytest.raises(DataError, match="at least two"):
+        make_ensemble([a])
+    other_net = NetworkConfig(image_size=(16, 16), channels=(4, 4), latent_dim=4, reward_hidden=(8,))
+    with pytest.raises(DataError, match="another architecture"):
+        make_ensemble([a, load_checkpoint(_member(tmp_path, 1, net=other_net))])
+    with pytest.raises(DataError, match="ensemble one method"):
+        make_ensemble([a, load_checkpoint(_member(tmp_path, 1, method="ptr"))])
+    nested = make_ensemble([a, load_checkpoint(_member(tmp_path, 2))])
+    with pytest.raises(DataError, match="already an ensemble"):
+        make_ensemble([nested, a])
+
+
+def test_ensemble_command_writes_a_calibratable_checkpoint_and_refuses_to_overwrite_a_member(tmp_path, capsys):
+    paths = [str(_member(tmp_path, s)) for s in (0, 1)]
+    out, report = tmp_path / "ens.pt", tmp_path / "ens.json"
+    assert main(["reward", "ensemble", "--models", *paths, "--out", str(out), "--report", str(report)]) == 0
+    assert load_checkpoint(out).n_members == 2 and report.stat().st_size > 0
+    before = (tmp_path / "m0_mi-gpsr_8.pt").read_bytes()
+    capsys.readouterr()
+    assert main(["reward", "ensemble", "--models", *paths, "--out", paths[0]]) == 2
+    assert "also an input" in capsys.readouterr().err
+    assert (tmp_path / "m0_mi-gpsr_8.pt").read_bytes() == before
