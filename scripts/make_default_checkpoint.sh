@@ -4,9 +4,7 @@
 # 1. Records 10 scripted-expert demonstrations per seen phantom (demonstration 9 ends off target, so that
 #    cleaning has something to reject) unless DEMOS already holds them.
 # 2. Trains MI-GPSR on 6 clean demonstrations per phantom (5 for training, 1 for validation), as the paper.
-# 3. The heart's model is a seed ensemble (fifth session): MI-GPSR trained with --seed 0, 1 and 2 (each
-#    seed also draws its own 6 of the clean demonstrations), combined with `sonographer reward ensemble`.
-# 4. Fits the monotonic reward calibration on the (union of the) training demonstrations.
+# 3. Fits the monotonic reward calibration on the same training demonstrations.
 #
 # Usage: scripts/make_default_checkpoint.sh [DEMOS_DIR] [MODE] [FAN_DEMOS_DIR]
 #        (defaults: runs/demos_station station runs/demos_fan)
@@ -24,7 +22,7 @@ FAN_DEMOS=${3:-runs/demos_fan}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 # The network and training settings of the shipped checkpoints (the same as scripts/reward_experiment.sh).
 TRAIN_FLAGS=(--method mi-gpsr --select 6 --validation 1 --steps 4000 --image-size 64 64 --channels 8 16 32 32
-             --pool-rows --normalization standardize --overwrite)
+             --pool-rows --normalization standardize --seed 0 --overwrite)
 mkdir -p runs/checkpoints
 seed=0
 for anatomy in vessel heart kidney; do
@@ -35,23 +33,9 @@ for anatomy in vessel heart kidney; do
     sonographer demos record --phantom "${anatomy}_seen" --count 10 --seed "$seed" --off-target 9 --rows 128 --cols 128 \
       --"$MODE" "${fan[@]}" --out "$folder"
   fi
-  seeds=(0)
-  if [ "$anatomy" = heart ]; then seeds=(0 1 2); fi
-  members=()
-  for s in "${seeds[@]}"; do
-    suffix=""
-    if [ "$s" != 0 ]; then suffix="_s$s"; fi
-    sonographer train "${TRAIN_FLAGS[@]}" --seed "$s" --demos "$folder" \
-      --out "runs/checkpoints/mi-gpsr_${anatomy}${suffix}.pt" --report "models/checkpoints/mi_gpsr_${anatomy}${suffix}.json"
-    members+=("runs/checkpoints/mi-gpsr_${anatomy}${suffix}.pt")
-  done
-  model="${members[0]}"
-  if [ "${#members[@]}" -gt 1 ]; then
-    model="runs/checkpoints/mi-gpsr_${anatomy}_ensemble.pt"
-    sonographer reward ensemble --models "${members[@]}" --out "$model" \
-      --report "models/checkpoints/mi_gpsr_${anatomy}.ensemble.json"
-  fi
-  sonographer reward calibrate --model "$model" --demos "$folder" \
+  sonographer train "${TRAIN_FLAGS[@]}" --demos "$folder" --out "runs/checkpoints/mi-gpsr_${anatomy}.pt" \
+    --report "models/checkpoints/mi_gpsr_${anatomy}.json"
+  sonographer reward calibrate --model "runs/checkpoints/mi-gpsr_${anatomy}.pt" --demos "$folder" \
     --out "models/checkpoints/mi_gpsr_${anatomy}.pt" --report "models/checkpoints/mi_gpsr_${anatomy}.calibration.json"
   seed=$((seed + 1))
 done
