@@ -38,6 +38,13 @@ def test_ensemble_scores_the_mean_of_its_members_and_round_trips(tmp_path):
     assert [m["seed"] for m in loaded.info["members"]] == [0, 1, 2]
     scorer = RewardScorer(loaded, device="cpu", batch_size=4)
     np.testing.assert_allclose(scorer.score(images), np.mean(members, axis=0), atol=1e-6)
+    # A calibration (what `sonographer reward calibrate` adds) is stored with the members and maps their mean.
+    loaded.calibration = {"low": 0.2, "high": 0.7}
+    save_checkpoint(tmp_path / "ens.cal.pt", loaded)
+    calibrated = RewardScorer.from_checkpoint(tmp_path / "ens.cal.pt", device="cpu")
+    assert calibrated.checkpoint.n_members == 3
+    np.testing.assert_allclose(calibrated.score(images), np.clip((np.mean(members, axis=0) - 0.2) / 0.5, 0, 1),
+                               atol=1e-6)
 
 
 def test_ensemble_refuses_members_that_do_not_match(tmp_path):
