@@ -341,10 +341,10 @@ class FineSearchSupervisor(LeafSystem):
         if box.prior is None:
             return 0.0
         if self._fine.coarse_prior_position:
-            turned = np.asarray(offset, dtype=float)
+            read_at = np.asarray(offset, dtype=float)
         else:
-            turned = np.array([0.0, 0.0, offset[2], offset[3]])
-        value = float(box.prior.smoothed_at(apply_offset(box.coarse_vector, turned)[None])[0])
+            read_at = np.array([0.0, 0.0, offset[2], offset[3]])
+        value = float(box.prior.smoothed_at(apply_offset(box.coarse_vector, read_at)[None])[0])
         return value if math.isfinite(value) else 0.0
 
     def _target(self, box: _Box, offset: np.ndarray) -> np.ndarray:

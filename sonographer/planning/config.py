@@ -128,6 +128,14 @@ class CoarsePlannerConfig:
             raise ConfigError(f"planner candidate_rx_band_deg must be positive, got {self.candidate_rx_band_deg}")
 
 
+def _check_kinds(name: str, by_kind: dict) -> None:
+    """Raises :class:`ConfigError` when the per-kind map ``fine_search.<name>`` names an unknown kind."""
+    for kind in by_kind:
+        if kind not in PHANTOM_KINDS:
+            raise ConfigError(f"fine_search.{name} names an unknown phantom kind '{kind}'; "
+                              f"known: {', '.join(PHANTOM_KINDS)}")
+
+
 @dataclass
 class FineSearchConfig:
     """The fine search with the live probe (YAML section ``fine_search``).
@@ -225,18 +233,14 @@ class FineSearchConfig:
             raise ConfigError(f"fine_search.coarse_prior_weight must be >= 0, got {self.coarse_prior_weight}")
         if not (math.isfinite(self.turn_margin) and self.turn_margin >= 0):
             raise ConfigError(f"fine_search.turn_margin must be >= 0, got {self.turn_margin}")
+        _check_kinds("turn_margin_by_kind", self.turn_margin_by_kind)
+        _check_kinds("coarse_prior_position_by_kind", self.coarse_prior_position_by_kind)
         for kind, margin in self.turn_margin_by_kind.items():
-            if kind not in PHANTOM_KINDS:
-                raise ConfigError(f"fine_search.turn_margin_by_kind names an unknown phantom kind '{kind}'; "
-                                  f"known: {', '.join(PHANTOM_KINDS)}")
             if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0):
                 raise ConfigError(f"fine_search.turn_margin_by_kind.{kind} must be a number >= 0, got {margin}")
         if not isinstance(self.coarse_prior_position, bool):
             raise ConfigError(f"fine_search.coarse_prior_position must be true or false, got {self.coarse_prior_position!r}")
         for kind, flag in self.coarse_prior_position_by_kind.items():
-            if kind not in PHANTOM_KINDS:
-                raise ConfigError(f"fine_search.coarse_prior_position_by_kind names an unknown phantom kind "
-                                  f"'{kind}'; known: {', '.join(PHANTOM_KINDS)}")
             if not isinstance(flag, bool):
                 raise ConfigError(f"fine_search.coarse_prior_position_by_kind.{kind} must be true or false, "
                                   f"got {flag!r}")
