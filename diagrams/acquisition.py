@@ -310,7 +310,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         "e_d_mm": None, "e_r_deg": None, "e_3d_mm": None}
     # The safety stop acts on the force magnitude, so report that (not only the component along z_I).
     forces = np.linalg.norm(h.loggers["wrench"].FindLog(context).data()[3:6], axis=0)
-    kind_fine = scenario.fine_search.for_kind(h.phantom.kind)
+    kind_fine = h.supervisor.fine  # resolved for the phantom's kind by MakeAcquisitionDiagram
     sweep = h.recorder.sequence(context)
     video = h.video.sequence(context) if h.video is not None else None
     report: dict[str, Any] = {

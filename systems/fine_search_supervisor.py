@@ -538,6 +538,12 @@ class FineSearchSupervisor(LeafSystem):
                               float(s[_PHASE] in (DONE, FAILED))])
 
     # --- results -------------------------------------------------------------------------------------
+    @property
+    def fine(self) -> FineSearchConfig:
+        """The fine-search config this supervisor runs with (for a diagram built by
+        ``MakeAcquisitionDiagram``: the scenario's, resolved for the phantom's kind)."""
+        return self._fine
+
     def summary(self, root_context) -> dict:
         """Phase, coarse vector, final offset, moves and the search history from a root context.
 

@@ -78,6 +78,17 @@ def test_reward_model_for_another_image_size_is_refused():
         MakeAcquisitionDiagram(short_scan_scenario(), DarkBandScorer(shape=(128, 128)))
 
 
+def test_diagram_runs_the_fine_search_config_of_the_phantoms_kind():
+    from sonographer.diagrams.acquisition import MakeAcquisitionDiagram
+
+    for name, margin, on_position in (("vessel_seen", 0.0, False), ("kidney_seen", 0.2, True)):
+        scenario = short_scan_scenario()
+        scenario.phantom.name = name
+        _, handles = MakeAcquisitionDiagram(scenario, DarkBandScorer())
+        assert handles.supervisor.fine.turn_margin == margin, name
+        assert handles.supervisor.fine.coarse_prior_position is on_position, name
+
+
 def _pinned(report):
     keys = ("status", "sweep_frames", "n_coarse_images", "fine_moves", "sim_time_s", "e_d_mm", "e_r_deg",
             "coarse_e_d_mm", "coarse_e_r_deg", "max_force_N", "fine_best_reward", "chosen_candidate",
@@ -97,6 +108,7 @@ def test_short_scan_regression():
     assert r["status"] == "done", r["failure"]
     assert r["max_force_N"] < 25.0
     assert r["safety_stopped"] is False
+    assert r["fine_turn_margin"] == 0.0 and r["fine_coarse_prior_position"] is False  # the vessel's defaults
     # Ten search moves plus the live checks of the other coarse candidates (R_x bands {0}, {10} deg:
     # one more) and the return to the chosen one when it was not the last checked.
     n_cand = len(r["coarse_candidates"])
