@@ -41,6 +41,7 @@ from sonographer.planning.coarse import check_image_shape, model_input_size, sli
 from sonographer.planning.metrics import phantom_errors
 from sonographer.planning.scan_path import (ScanPath, check_region_on_surface, check_region_reachable,
                                             plan_scan_path)
+from sonographer.planning.tilt_prior import loop_tilt_prior
 from sonographer.scenario import Scenario
 from sonographer.systems.coarse_planner import CoarsePlannerSystem
 from sonographer.systems.reward_system import RewardSystem
@@ -98,6 +99,7 @@ class AcquisitionHandles:
     live_geometry: ImageGeometry
     loggers: dict[str, Any] = field(default_factory=dict)
     visualizer: Any = None
+    tilt_prior: Any = None
 
 
 def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | None = None,
@@ -154,13 +156,15 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
         (live_geometry.dx, live_geometry.dz), period_s=im.period_s, min_force_N=0.5 * force))
     compounding = CompoundingConfig(spacing_m=(scan.spacing_mm * 1e-3,) * 3, interpolation=scan.interpolation,
                                     compounding=scan.compounding)
+    tilt_prior = loop_tilt_prior(getattr(getattr(scorer, "checkpoint", None), "tilt_prior", None),
+                                 scenario.planner.tilt_prior_weight, math.radians(scenario.planner.rx_step_deg))
     planner = builder.AddNamedSystem("coarse_planner", CoarsePlannerSystem(
         scorer.score, slice_geometry(scorer.image_shape, preset.depth_m), scenario.planner, compounding,
-        progress=progress, input_size=model_input_size(scorer)))
+        progress=progress, input_size=model_input_size(scorer), tilt_prior=tilt_prior))
     reward = builder.AddNamedSystem("reward", RewardSystem(scorer))
     supervisor = builder.AddNamedSystem("supervisor", FineSearchSupervisor(
         sweep_plan, scenario.fine_search, force, scan.hover_mm * 1e-3, contact_speed_m_s=contact_speed,
-        n_candidates=scenario.planner.candidates))
+        n_candidates=scenario.planner.candidates, tilt_prior=tilt_prior))
 
     c = builder.Connect
     c(station.GetOutputPort("bmode_image"), recorder.GetInputPort("bmode_image"))
@@ -215,7 +219,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
     handles = AcquisitionHandles(station=station, station_handles=st, recorder=recorder, planner=planner,
                                  supervisor=supervisor, video=video, phantom=phantom, X_WPh=X_WPh, path_W=path_W,
                                  sweep_plan=sweep_plan, X_WI_start=X_WI_start, q0=q0, live_geometry=live_geometry,
-                                 loggers=loggers, visualizer=visualizer)
+                                 loggers=loggers, visualizer=visualizer, tilt_prior=tilt_prior)
     return diagram, handles
 
 
@@ -329,6 +333,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         "fine_coarse_prior_weight": scenario.fine_search.coarse_prior_weight,
         "fine_turn_margin": kind_fine.turn_margin,
         "fine_coarse_prior_position": kind_fine.coarse_prior_position,
+        "tilt_prior": h.tilt_prior.to_report() if h.tilt_prior is not None else None,
         "sweep_frames": len(sweep),
         "sweep_lines": int(len(h.path_W.lines)),
         "compounding_s": compound_s if volume is not None else None,
@@ -359,8 +364,9 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
             e = phantom_errors(h.phantom, h.X_WPh, coarse.grid.poses(coarse.candidate_index[k][None])[0]
                                if coarse.candidate_index is not None else coarse.pose)
             live = summary["candidates"][k]["live_reward"] if k < len(summary["candidates"]) else None
+            penalty = float(h.tilt_prior.penalty(v[3])) if h.tilt_prior is not None else 0.0
             candidates.append({"pose_vector": _vector_report(v), "smoothed_reward": float(sm), "live_reward": live,
-                               "e_d_mm": e.position_m * 1e3, "e_r_deg": math.degrees(e.rotation_rad)})
+                               "tilt_penalty": penalty, "e_d_mm": e.position_m * 1e3, "e_r_deg": math.degrees(e.rotation_rad)})
         report["coarse_candidates"] = candidates
     return ScanResult(report=report, volume=volume, coarse=coarse, sweep=sweep, video=video,
                       history=summary["history"], X_WI_final=X_WI_final,

@@ -11,6 +11,9 @@ code)::
     model_state: weights used for scoring (the best validation weights)
     info: {demonstrations, phantoms, history, validation, seconds, ...}
     calibration: optional {"low", "high", ...}: raw rewards mapped to 0 and 1 (``sonographer reward calibrate``)
+    tilt_prior: optional {"rx_mean_deg", "rx_std_deg", ...}: the training demonstrations' final probe tilt
+                    (:func:`sonographer.planning.tilt_prior.fit_tilt_prior`; written by ``sonographer train``
+                    and ``sonographer reward calibrate``), which the acquisition loop uses as a prior
     training_state: optional, only while training runs (current weights, optimizers, step, RNG states),
                     so that an interrupted ``sonographer train`` resumes; dropped from the final file.
     ensemble_states: optional (format version 2), the weights of further members of a seed ensemble
@@ -57,6 +60,7 @@ class Checkpoint:
     sonographer_version: str = __version__
     path: Path | None = None
     ensemble_states: list[dict[str, torch.Tensor]] = field(default_factory=list)
+    tilt_prior: dict | None = None
 
     @property
     def n_members(self) -> int:
@@ -111,6 +115,8 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: Checkpoint) -> Path:
         payload["training_state"] = checkpoint.training_state
     if checkpoint.calibration is not None:
         payload["calibration"] = dict(checkpoint.calibration)
+    if checkpoint.tilt_prior is not None:
+        payload["tilt_prior"] = dict(checkpoint.tilt_prior)
     if checkpoint.ensemble_states:
         payload["ensemble_states"] = [{k: v.detach().cpu() for k, v in state.items()}
                                       for state in checkpoint.ensemble_states]
@@ -147,7 +153,8 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
                             distance=payload.get("distance"), info=payload.get("info", {}),
                             training_state=payload.get("training_state"), calibration=payload.get("calibration"),
                             sonographer_version=str(payload.get("sonographer_version", "")), path=path,
-                            ensemble_states=list(payload.get("ensemble_states", [])))
+                            ensemble_states=list(payload.get("ensemble_states", [])),
+                            tilt_prior=payload.get("tilt_prior"))
     # Check the weights against the architecture now, so that a mismatch fails at load time.
     checkpoint.build_models()
     return checkpoint
@@ -160,7 +167,8 @@ def make_ensemble(members: list[Checkpoint]) -> Checkpoint:
     otherwise).  The ensemble keeps the first member's training config and distance, records every
     member's path, training demonstrations and validation figure in ``info["members"]``, takes the union
     of their training demonstrations (what ``sonographer reward calibrate`` fits on), and has no
-    calibration: the members' calibrations do not apply to the mean; calibrate the ensemble itself."""
+    calibration and no tilt prior: the members' calibrations do not apply to the mean; calibrate the ensemble
+    itself (which also fits the tilt prior on the union of training demonstrations)."""
     if len(members) < 2:
         raise DataError(f"an ensemble needs at least two checkpoints, got {len(members)}")
     first = members[0]

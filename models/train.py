@@ -234,6 +234,18 @@ def split_demonstrations(demos: Sequence[Demonstration], validation: int = 1, se
     return ([d for i, d in enumerate(demos) if i not in held], [d for i, d in enumerate(demos) if i in held])
 
 
+def tilt_prior_or_none(demos: Sequence[Demonstration]) -> dict | None:
+    """The demonstrations' final-tilt record (:func:`sonographer.planning.tilt_prior.fit_tilt_prior`), or
+    None when they cannot give one (fewer than two, or poses not in a z-up frame): the reward itself does
+    not need it, only the acquisition loop's prior."""
+    from sonographer.planning.tilt_prior import fit_tilt_prior
+
+    try:
+        return fit_tilt_prior(demos)
+    except DataError:
+        return None
+
+
 def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demonstration], out: str | Path,
                  network: NetworkConfig = NetworkConfig(), config: TrainConfig = TrainConfig(),
                  pretrain_demos: Sequence[Demonstration] | None = None, overwrite: bool = False,
@@ -285,6 +297,8 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
                  "phantoms": sorted({d.phantom for d in train_demos}), "pairs": int(len(pooled.ranking.pairs)),
                  "device": str(device), **(info or {})}
 
+    tilt_prior = tilt_prior_or_none(train_demos)
+
     def write(final: bool) -> Checkpoint:
         state = best_state if best_state is not None else learner.model.state_dict()
         ckpt = Checkpoint(method=config.method, network=network, image_shape=image_shape, model_state=state,
@@ -295,7 +309,8 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
                           training_state=None if final else {
                               "learner": learner.state(), "sampler_rng": sampler.rng.bit_generator.state,
                               "torch_rng": torch.get_rng_state(), "step": step, "best": best,
-                              "pretrained": pretrained, "seconds": elapsed})
+                              "pretrained": pretrained, "seconds": elapsed},
+                          tilt_prior=tilt_prior)
         save_checkpoint(out, ckpt)
         ckpt.path = out
         return ckpt

@@ -23,6 +23,7 @@ from sonographer.errors import DataError
 from sonographer.geometry import ImageGeometry
 from sonographer.planning.coarse import CoarseResult, coarse_plan_volume
 from sonographer.planning.config import CoarsePlannerConfig
+from sonographer.planning.tilt_prior import TiltPrior
 from sonographer.tracked.sequence import TrackedSequence
 
 
@@ -69,14 +70,17 @@ class CoarsePlannerSystem(LeafSystem):
             message) instead of reporting ``coarse_ready = -1``.
         input_size: the reward network's own input size, for a coarser slicing grid
             (``planner.slice_oversample``; see :func:`sonographer.planning.coarse.virtual_slice_shape`).
+        tilt_prior: rank the cells with the experts' tilt prior (None: by the smoothed reward alone).
     """
 
     def __init__(self, score: Callable[[np.ndarray], np.ndarray], geometry: ImageGeometry,
                  planner: CoarsePlannerConfig, compounding, period_s: float = 0.01, progress: bool = False,
-                 raise_errors: bool = True, input_size: tuple[int, int] | None = None):
+                 raise_errors: bool = True, input_size: tuple[int, int] | None = None,
+                 tilt_prior: TiltPrior | None = None):
         super().__init__()
         self._score, self._geometry, self._planner, self._compounding = score, geometry, planner, compounding
         self._progress, self._raise, self._input_size = progress, raise_errors, input_size
+        self._tilt_prior = tilt_prior
         self.DeclareAbstractInputPort("sequence", AbstractValue.Make(TrackedSequence(
             frames=np.zeros((0, 1, 1), np.uint8), X_RefImage=np.zeros((0, 4, 4)), timestamps_s=np.zeros(0),
             pixel_spacing_m=np.ones(2))))
@@ -107,7 +111,7 @@ class CoarsePlannerSystem(LeafSystem):
         try:
             box.volume, box.result, box.compound_s = plan_from_sequence(
                 sequence, self._score, self._geometry, self._planner, self._compounding, self._progress,
-                self._input_size)
+                self._input_size, self._tilt_prior)
             discrete_state.set_value(self._ready, [1.0])
         except DataError as error:
             box.error = str(error)
@@ -143,7 +147,8 @@ class CoarsePlannerSystem(LeafSystem):
 
 
 def plan_from_sequence(sequence: TrackedSequence, score, geometry: ImageGeometry, planner: CoarsePlannerConfig,
-                       compounding, progress: bool = False, input_size: tuple[int, int] | None = None):
+                       compounding, progress: bool = False, input_size: tuple[int, int] | None = None,
+                       tilt_prior: TiltPrior | None = None):
     """Compounds ``sequence`` (reference W) and plans on the volume.
 
     The virtual probe face sits at the median recorded probe height, so that virtual slices start at the
@@ -164,5 +169,5 @@ def plan_from_sequence(sequence: TrackedSequence, score, geometry: ImageGeometry
     compound_s = time.perf_counter() - t0
     surface_z = float(np.median(sequence.X_RefProbe[:, 2, 3])) if sequence.X_RefProbe is not None else None
     result = coarse_plan_volume(volume, score, geometry, planner, surface_z_m=surface_z, progress=progress,
-                                input_size=input_size)
+                                input_size=input_size, tilt_prior=tilt_prior)
     return volume, result, compound_s

@@ -36,6 +36,7 @@ from pydrake.systems.framework import LeafSystem
 from sonographer.geometry import PROBE_THICKNESS_M, PROBE_WIDTH_M
 from sonographer.planning.config import FineSearchConfig
 from sonographer.planning.fine_search import FineSearch, apply_offset, choose_candidate, offset_pose
+from sonographer.planning.tilt_prior import TiltPrior
 from sonographer.planning.scan_path import ScanPath
 from sonographer.systems.probe_command import ProbeCommandPlan
 
@@ -221,6 +222,7 @@ class _Box:
         self.candidates: list[np.ndarray] = []
         self.candidate_k = 0
         self.candidate_rewards: list[float] = []
+        self.candidate_scores: list[float] = []      # live reward minus the tilt prior's penalty
         self.candidates_done = False
         self.extra_moves = 0
         self.goal: np.ndarray | None = None          # face pose the current move aims at (4, 4), W
@@ -237,6 +239,7 @@ class _Box:
         out.history = list(self.history)
         out.candidates, out.candidate_k = list(self.candidates), self.candidate_k
         out.candidate_rewards, out.candidates_done = list(self.candidate_rewards), self.candidates_done
+        out.candidate_scores = list(self.candidate_scores)
         out.extra_moves = self.extra_moves
         out.goal, out.correction = self.goal, self.correction.copy()
         out.prior = self.prior
@@ -273,7 +276,9 @@ class FineSearchSupervisor(LeafSystem):
     (at the search pose's own x, y too with ``fine.coarse_prior_position``; 0 where the field has no
     valid cell) when that weight is positive; the candidate check compares
     live rewards only, in coarse-rank order: a later candidate is chosen only if its live reward beats the
-    incumbent's by more than ``fine.turn_margin`` (:func:`choose_candidate`).
+    incumbent's by more than ``fine.turn_margin`` (:func:`choose_candidate`).  With a ``tilt_prior`` every
+    score compared (the search's and the candidates') is first lowered by the prior's penalty of the
+    pose's tilt R_x (:class:`sonographer.planning.tilt_prior.TiltPrior`).
 
     Args:
         sweep_plan: from :func:`make_sweep_plan` (times from 0 = the start of the simulation).
@@ -284,11 +289,14 @@ class FineSearchSupervisor(LeafSystem):
         contact_speed_m_s: speed of the last 10 mm of each descent (the station's guarded speed).
         n_candidates: coarse candidates to check with the live probe before the search (1: only the
             coarse pose, as in the paper).
+        tilt_prior: the experts' tilt prior (None: off).
     """
 
     def __init__(self, sweep_plan: ProbeCommandPlan, fine: FineSearchConfig, force_N: float, hover_m: float,
-                 period_s: float = 0.01, contact_speed_m_s: float = 0.006, n_candidates: int = 1):
+                 period_s: float = 0.01, contact_speed_m_s: float = 0.006, n_candidates: int = 1,
+                 tilt_prior: TiltPrior | None = None):
         super().__init__()
+        self._tilt_prior = tilt_prior
         fine.validate()
         if n_candidates < 1:
             raise ValueError(f"n_candidates must be at least 1, got {n_candidates}")
@@ -346,6 +354,10 @@ class FineSearchSupervisor(LeafSystem):
             read_at = np.array([0.0, 0.0, offset[2], offset[3]])
         value = float(box.prior.smoothed_at(apply_offset(box.coarse_vector, read_at)[None])[0])
         return value if math.isfinite(value) else 0.0
+
+    def _tilt_penalty(self, vector: np.ndarray) -> float:
+        """The tilt prior's penalty of a pose vector's R_x (0 without a prior)."""
+        return 0.0 if self._tilt_prior is None else float(self._tilt_prior.penalty(float(vector[3])))
 
     def _target(self, box: _Box, offset: np.ndarray) -> np.ndarray:
         """Sets the goal to the search offset's pose and returns its command (see :meth:`_goal_command`)."""
@@ -407,8 +419,11 @@ class FineSearchSupervisor(LeafSystem):
                                             self._speed, self._turn)
             return
         reward = float(self.GetInputPort("reward").Eval(context)[0])
+        penalty = self._tilt_penalty(box.candidates[box.candidate_k])
         box.candidate_rewards.append(reward)
+        box.candidate_scores.append(reward - penalty)
         box.history.append({"time_s": t, "offset": np.zeros(4), "reward": reward, "candidate": box.candidate_k,
+                            "tilt_penalty": penalty,
                             "vector": box.candidates[box.candidate_k].copy(),
                             "X_WI": self.GetInputPort("X_WI").Eval(context).GetAsMatrix4(),
                             "contact_force_N": float(self.GetInputPort("contact_force").Eval(context)[0])})
@@ -418,7 +433,7 @@ class FineSearchSupervisor(LeafSystem):
             box.extra_moves += 1
             self._approach(box, X_here, box.candidates[box.candidate_k])
         else:
-            best = choose_candidate(box.candidate_rewards, self._fine.turn_margin)
+            best = choose_candidate(box.candidate_scores, self._fine.turn_margin)
             box.coarse_vector = box.candidates[best]
             box.candidates_done = True
             if best != box.candidate_k:
@@ -480,9 +495,10 @@ class FineSearchSupervisor(LeafSystem):
                 reward = float(self.GetInputPort("reward").Eval(context)[0])
                 X_meas = self.GetInputPort("X_WI").Eval(context).GetAsMatrix4()
                 prior = self._prior(box, box.pending_offset)
-                box.search.tell(reward + self._fine.coarse_prior_weight * prior)
+                penalty = self._tilt_penalty(apply_offset(box.coarse_vector, box.pending_offset))
+                box.search.tell(reward + self._fine.coarse_prior_weight * prior - penalty)
                 box.history.append({"time_s": t, "offset": box.pending_offset.copy(), "reward": reward,
-                                    "prior": prior,
+                                    "prior": prior, "tilt_penalty": penalty,
                                     "X_WI": X_meas, "corrections": box.n_corrections,
                                     "correction_m": box.correction.copy(),
                                     "contact_force_N": float(self.GetInputPort("contact_force").Eval(context)[0])})
@@ -548,7 +564,7 @@ class FineSearchSupervisor(LeafSystem):
         """Phase, coarse vector, final offset, moves and the search history from a root context.
 
         ``best_score`` is the search's objective at the chosen pose (live reward + prior weight x coarse
-        prior), ``best_reward`` the live reward there."""
+        prior - tilt penalty), ``best_reward`` the live reward there."""
         context = self.GetMyContextFromRoot(root_context)
         s, box = self._s(context), self._b(context)
         searched = [h for h in box.history if "candidate" not in h]
@@ -565,6 +581,6 @@ class FineSearchSupervisor(LeafSystem):
                                                                      if k < len(box.candidate_rewards) else None)}
                                for k, v in enumerate(box.candidates)],
                 "corrections": box.total_corrections,
-                "chosen_candidate": (choose_candidate(box.candidate_rewards, self._fine.turn_margin)
-                                     if box.candidate_rewards else 0),
+                "chosen_candidate": (choose_candidate(box.candidate_scores, self._fine.turn_margin)
+                                     if box.candidate_scores else 0),
                 "history": list(box.history)}

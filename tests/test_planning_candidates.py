@@ -20,6 +20,7 @@ from sonographer.errors import ConfigError
 from sonographer.geometry import probe_pose_from_vector
 from sonographer.planning.coarse import make_pose_grid, plan_coarse, tilt_band_candidates
 from sonographer.planning.config import CoarsePlannerConfig, FineSearchConfig
+from sonographer.planning.tilt_prior import TiltPrior
 from sonographer.systems.fine_search_supervisor import DONE, FineSearchSupervisor
 from sonographer.systems.probe_command import ProbeCommandPlan
 from sonographer.tracked.volume import ProjectionMask
@@ -134,11 +135,12 @@ class PeakPrior:
         return np.exp(-((v[:, 0] - self.x_peak) / 0.004) ** 2 - ((v[:, 5] - self.rz_peak) / 0.1) ** 2)
 
 
-def _run_supervisor(candidates, p_star, fine, push=0.006, prior=None):
+def _run_supervisor(candidates, p_star, fine, push=0.006, prior=None, tilt_prior=None):
     X0 = probe_pose_from_vector(0.55, 0.0, SURFACE_Z + 0.05)
     sweep = ProbeCommandPlan(np.array([0.0, 0.1]), np.array([X0, X0]), np.zeros(2), ["approach", "done"])
     builder = DiagramBuilder()
-    sup = builder.AddSystem(FineSearchSupervisor(sweep, fine, 5.0, 0.01, n_candidates=len(candidates)))
+    sup = builder.AddSystem(FineSearchSupervisor(sweep, fine, 5.0, 0.01, n_candidates=len(candidates),
+                                                 tilt_prior=tilt_prior))
     probe = builder.AddSystem(FakeProbe(p_star, push))
     consts = {"contact_force": [5.0], "coarse_ready": [1.0], "coarse_vector": candidates[0],
               "coarse_candidates": np.concatenate(candidates), "safety_stopped": [0.0]}
@@ -258,3 +260,29 @@ def test_supervisor_candidate_check_keeps_the_coarse_rank_within_the_turn_margin
         chosen[margin] = summary["chosen_candidate"]
         np.testing.assert_allclose(summary["coarse_vector"], cands[chosen[margin]])
     assert chosen == {0.0: 1, 0.2: 0}
+
+
+def test_supervisor_lowers_every_compared_score_by_the_tilt_prior():
+    # The live reward sees position only (an organ symmetric about the probe's long axis): candidate 0,
+    # tilted 10 deg, sits at the live optimum; candidate 1, upright, 1 mm from it (live 0.97).  Without
+    # the prior the live check keeps the tilted one; with the experts' prior (upright, weight 0.05:
+    # 0.043 at 10 deg) the upright one wins, and every searched pose's score carries its penalty.
+    p_star = np.array([0.550, 0.0])
+    cands = [np.array([0.550, 0.0, SURFACE_Z, math.radians(10), 0.0, 0.0]),
+             np.array([0.551, 0.0, SURFACE_Z, 0.0, 0.0, 0.0])]
+    fine = FineSearchConfig(max_moves=10, settle_s=0.05, coarse_prior_weight=0.0)
+    prior = TiltPrior(center_rad=0.0, scale_rad=math.radians(5.0), weight=0.05)
+    chosen = {}
+    for tilt_prior in (None, prior):
+        summary, _ = _run_supervisor(cands, p_star, fine, push=0.0, tilt_prior=tilt_prior)
+        chosen[tilt_prior is not None] = summary["chosen_candidate"]
+        checks = [h for h in summary["history"] if "candidate" in h]
+        search = [h for h in summary["history"] if "candidate" not in h]
+        if tilt_prior is None:
+            assert all(h["tilt_penalty"] == 0.0 for h in summary["history"])
+        else:
+            assert checks[0]["tilt_penalty"] == pytest.approx(prior.penalty(math.radians(10)))
+            assert checks[1]["tilt_penalty"] == pytest.approx(0.0)
+            tilted = [h for h in search if abs(h["offset"][3]) > 1e-9]
+            assert tilted and all(h["tilt_penalty"] > 0.0 for h in tilted)
+    assert chosen == {False: 0, True: 1}

@@ -128,6 +128,7 @@ def run_calibrate(args) -> int:
     from sonographer.models.datasets import load_demonstrations
     from sonographer.models.ranking import GlobalDistance, fit_global_distance, state_differences
     from sonographer.models.scoring import RewardScorer, fit_calibration
+    from sonographer.models.train import tilt_prior_or_none
     from sonographer.reporting import check_output_path, write_json_report
 
     check_output_path(args.out, [args.model, *args.demos])
@@ -146,12 +147,19 @@ def run_calibrate(args) -> int:
                 else fit_global_distance([state_differences(d.X_RefI) for d in chosen]))
     scorer = RewardScorer(checkpoint, calibrated=False)
     checkpoint.calibration = fit_calibration(scorer.raw_score, chosen, distance, fraction=args.fraction)
+    checkpoint.tilt_prior = tilt_prior_or_none(chosen)
     save_checkpoint(args.out, checkpoint)
-    c = checkpoint.calibration
+    c, tilt = checkpoint.calibration, checkpoint.tilt_prior
     print(f"calibrated on {len(chosen)} demonstrations: raw {c['low']:.3f} -> 0, raw {c['high']:.3f} -> 1; "
           f"wrote {args.out}")
+    if tilt is None:
+        print("no tilt prior: the demonstrations' poses give none (fewer than two, or not in a z-up frame)")
+    else:
+        print(f"experts' final tilt rx {tilt['rx_mean_deg']:+.2f} +- {tilt['rx_std_deg']:.2f} deg "
+              f"(the acquisition loop's tilt prior)")
     if args.report:
-        write_json_report(args.report, {"model": str(args.model), "out": str(args.out), "calibration": c})
+        write_json_report(args.report, {"model": str(args.model), "out": str(args.out), "calibration": c,
+                                        "tilt_prior": tilt})
     return 0
 
 

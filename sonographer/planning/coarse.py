@@ -31,6 +31,7 @@ from scipy import ndimage
 from sonographer.errors import DataError, SonographerError
 from sonographer.geometry import PROBE_WIDTH_M, R_DOWN, ImageGeometry
 from sonographer.planning.config import CoarsePlannerConfig
+from sonographer.planning.tilt_prior import TiltPrior
 from sonographer.tracked.volume import ProjectionMask, Volume
 
 PoseRewardFn = Callable[[np.ndarray], np.ndarray]
@@ -298,6 +299,7 @@ class CoarseResult:
         candidate_index: (k, 4) grid indices of the candidates for the live check
             (:func:`tilt_band_candidates`), best first; row 0 is ``index``.
         wrap_rz: whether the smoothing continued across R_z = 0 / 180 deg (see :func:`smooth_reward_field`).
+        tilt_prior: the experts' tilt prior the cells were ranked with (None: ranked by ``smoothed``).
     """
 
     pose: np.ndarray
@@ -314,6 +316,7 @@ class CoarseResult:
     candidate_index: np.ndarray | None = None
 
     wrap_rz: bool = False
+    tilt_prior: TiltPrior | None = None
 
     def smoothed_at(self, vectors: np.ndarray) -> np.ndarray:
         """The smoothed reward field interpolated at pose vectors (N, 6) (:func:`interpolate_field`)."""
@@ -461,7 +464,7 @@ class VolumeSliceReward:
 
 
 def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerConfig,
-                progress: bool = False) -> CoarseResult:
+                progress: bool = False, tilt_prior: TiltPrior | None = None) -> CoarseResult:
     """Scores every valid cell of ``grid`` with ``reward_fn`` in batches, smooths, returns the best pose.
 
     Args:
@@ -470,6 +473,8 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
             planner, any closed form of the pose for tests.
         config: the planner configuration (batch size, window, wrap).
         progress: show a tqdm bar on stderr.
+        tilt_prior: rank cells (the best pose and the tilt-band candidates) by the smoothed reward minus
+            this prior's penalty of their R_x (``CoarseResult.smoothed`` stays the smoothed reward).
     """
     t_start = time.perf_counter()
     idx = np.argwhere(grid.valid)
@@ -491,9 +496,10 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
     t_eval = time.perf_counter()
     wrap_rz = _rz_wraps(grid, config)
     smoothed = smooth_reward_field(rewards, grid.valid, tuple(config.window), wrap_rz)
-    best_flat = int(np.nanargmax(smoothed))
+    ranking = smoothed if tilt_prior is None else smoothed - tilt_prior.penalty(grid.rxs)[None, None, None, :]
+    best_flat = int(np.nanargmax(ranking))
     best = np.array(np.unravel_index(best_flat, grid.shape))
-    candidates = tilt_band_candidates(grid, smoothed, config.candidates, np.radians(config.candidate_rx_band_deg))
+    candidates = tilt_band_candidates(grid, ranking, config.candidates, np.radians(config.candidate_rx_band_deg))
     if not np.array_equal(candidates[0], best):  # equal smoothed values: keep nanargmax's cell first
         candidates = np.vstack([best[None], candidates[~np.all(candidates == best, axis=1)]])[:config.candidates]
     t_end = time.perf_counter()
@@ -503,13 +509,13 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
     return CoarseResult(pose=grid.poses(best[None])[0], vector=grid.vectors(best[None])[0], index=best,
                         reward=float(rewards[tuple(best)]), smoothed_reward=float(smoothed[tuple(best)]),
                         grid=grid, rewards=rewards, smoothed=smoothed, n_images=int(len(idx)),
-                        timings_s=timings, candidate_index=candidates, wrap_rz=wrap_rz)
+                        timings_s=timings, candidate_index=candidates, wrap_rz=wrap_rz, tilt_prior=tilt_prior)
 
 
 def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray], geometry: ImageGeometry,
                        config: CoarsePlannerConfig | None = None, surface_z_m: float | None = None,
-                       progress: bool = False, slicer=None, input_size: tuple[int, int] | None = None
-                       ) -> CoarseResult:
+                       progress: bool = False, slicer=None, input_size: tuple[int, int] | None = None,
+                       tilt_prior: TiltPrior | None = None) -> CoarseResult:
     """The whole coarse planner on a volume: grid over ``M_v``, slice, score, smooth, best pose.
 
     Args:
@@ -521,6 +527,7 @@ def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray]
             volume's covered region (the probe face during the sweep is just above it).
         input_size: the network's own input size (:func:`model_input_size`); with
             ``config.slice_oversample`` it sets a coarser slicing grid (:func:`virtual_slice_shape`).
+        tilt_prior: ranks the cells with the experts' tilt prior (:func:`plan_coarse`).
     """
     config = config or CoarsePlannerConfig()
     if surface_z_m is None:
@@ -534,7 +541,7 @@ def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray]
     rows, cols = virtual_slice_shape((geometry.rows, geometry.cols), input_size, config.slice_oversample)
     sliced = ImageGeometry(width_m=geometry.width_m, depth_m=geometry.depth_m, rows=rows, cols=cols)
     reward_fn = VolumeSliceReward(volume, sliced, score, slicer, upsample=(geometry.rows // rows, geometry.cols // cols))
-    result = plan_coarse(grid, reward_fn, config, progress=progress)
+    result = plan_coarse(grid, reward_fn, config, progress=progress, tilt_prior=tilt_prior)
     result.slice_shape = (rows, cols)
     result.timings_s["grid"] += t_grid
     result.timings_s["total"] += t_grid

@@ -90,6 +90,13 @@ class CoarsePlannerConfig:
             organ's long axis alike whatever their tilt, and the smoothing window favours tilted ones.
         candidate_rx_band_deg: width of those tilt bands in |R_x|, degrees (bands centred on 0, 10,
             20, ... degrees).
+        tilt_prior_weight: the largest penalty, in reward units, on a probe tilt R_x away from the
+            experts' final tilt (learned from the reward model's training demonstrations and kept in its
+            checkpoint; :mod:`sonographer.planning.tilt_prior`).  The coarse planner subtracts it from the
+            smoothed field when it ranks cells and candidates, the fine search from every score it
+            compares.  0 = off (the paper); a checkpoint without a tilt record also turns it off.
+            Default 0.05, half the live reward's pose-to-pose speckle jitter (+-0.05-0.1): it decides
+            between planes the reward scores alike, not against a clear preference.
     """
 
     xy_step_mm: float = 3.0
@@ -107,6 +114,7 @@ class CoarsePlannerConfig:
     slice_oversample: int = 2
     candidates: int = 4
     candidate_rx_band_deg: float = 10.0
+    tilt_prior_weight: float = 0.05
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for impossible values."""
@@ -126,6 +134,8 @@ class CoarsePlannerConfig:
             raise ConfigError(f"planner candidates must be at least 1, got {self.candidates}")
         if not self.candidate_rx_band_deg > 0:
             raise ConfigError(f"planner candidate_rx_band_deg must be positive, got {self.candidate_rx_band_deg}")
+        if not (math.isfinite(self.tilt_prior_weight) and self.tilt_prior_weight >= 0):
+            raise ConfigError(f"planner tilt_prior_weight must be a number >= 0, got {self.tilt_prior_weight}")
 
 
 def _check_kinds(name: str, by_kind: dict) -> None:
