@@ -13,6 +13,13 @@ uniformly from its range:
 | vertical-only crop | kept height fraction 0.8 - 0.9, resized back | 0.5 |
 | horizontal flip | - | 0.1 |
 
+One more, off by default (``gain_p = 0``; ``sonographer train --augment-gain``), not in the paper: a
+display-gain change of ``gain_db`` dB applied as the log-compressed image responds to it, a grey-level
+offset of ``255 / dynamic_range_db`` per dB clipped to [0, 255] (the synthesizer's
+``pixel = 255 / DR (20 log10 env + gain - reference)``), applied first.  It covers the unseen phantoms'
+48 dB against the training's 66 dB (-18 dB: 52 grey levels darker, with the dim speckle clipped to
+black), which the paper's +-25 brightness at p = 0.1 does not.
+
 The crop is vertical only because the lateral position of the target is part of what the reward ranks.
 The paper does not define the unsharp-masking magnitude's unit; here it is the percentage of the
 high-pass image ``image - blur(image, 2 px)`` added back (PIL's ``UnsharpMask(percent=...)`` convention).
@@ -29,7 +36,8 @@ import numpy as np
 
 @dataclass
 class AugmentConfig:
-    """Probabilities and magnitude ranges of the seven transformations (defaults: the paper's)."""
+    """Probabilities and magnitude ranges of the transformations (defaults: the paper's seven; the gain
+    change is off)."""
 
     blur_sigma: tuple[float, float] = (0.25, 1.5)
     blur_p: float = 0.1
@@ -44,6 +52,9 @@ class AugmentConfig:
     crop_scale: tuple[float, float] = (0.8, 0.9)
     crop_p: float = 0.5
     flip_p: float = 0.1
+    gain_db: tuple[float, float] = (-24.0, 6.0)
+    gain_p: float = 0.0
+    dynamic_range_db: float = 88.0
 
 
 def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
@@ -56,6 +67,8 @@ def augment_image(image: np.ndarray, rng: np.random.Generator, config: AugmentCo
     import cv2
 
     out = image.astype(np.float32)
+    if config.gain_p and rng.random() < config.gain_p:
+        out = np.clip(out + _uniform(rng, config.gain_db) * np.float32(255.0 / config.dynamic_range_db), 0.0, 255.0)
     if rng.random() < config.blur_p:
         out = cv2.GaussianBlur(out, (0, 0), _uniform(rng, config.blur_sigma))
     if rng.random() < config.sharpen_p:

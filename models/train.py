@@ -51,6 +51,8 @@ class TrainConfig:
         k_re: the ranking coefficient of GPSR and MI-GPSR (10); k_re_ptr: PTR's (1, the paper's sigmoid(r2 - r1)).
         frames_per_demo: each demonstration is downsampled to this many frames (100).
         augment: apply the paper's augmentation to training images.
+        augment_gain_p: probability of the display-gain augmentation (:class:`AugmentConfig`, ``gain_p``;
+            0 = the paper's seven transformations only).
         augment_scale: augmentation runs on frames resized to this multiple of the network input size
             (0: the recorded size; 2 keeps augmentation cheap on a CPU).
         beta_kl: weight of the VAE's KL term (PTR, GPSR pre-training).
@@ -76,6 +78,7 @@ class TrainConfig:
     frames_per_demo: int = 100
     augment: bool = True
     augment_scale: int = 2
+    augment_gain_p: float = 0.0
     beta_kl: float = 1.0
     w_rec: float = 1.0
     w_mi: float = 0.5
@@ -99,6 +102,8 @@ class TrainConfig:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
         if int(self.mine_extra) < 0:
             raise ConfigError(f"mine_extra must be at least 0, got {self.mine_extra}")
+        if not 0.0 <= float(self.augment_gain_p) <= 1.0:
+            raise ConfigError(f"augment_gain_p is a probability in [0, 1], got {self.augment_gain_p}")
 
     def to_dict(self) -> dict:
         data = asdict(self)
@@ -272,7 +277,7 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
     mode = "temporal" if config.method == "ptr" else "spatial"
     pooled = pool_demonstrations(train_demos, config.frames_per_demo, mode)
     distance: GlobalDistance = pooled.ranking.distance
-    augment = AugmentConfig() if config.augment else None
+    augment = AugmentConfig(gain_p=config.augment_gain_p) if config.augment else None
     sampler = PairSampler(pooled, network, seed=config.seed, augment=augment, augment_scale=config.augment_scale)
     step, best, history, best_state, elapsed, pretrained = 0, -math.inf, [], None, 0.0, 0
 

@@ -136,6 +136,11 @@ class CoarsePlannerSystem(LeafSystem):
             out[:len(vectors)] = vectors
         output.SetFromVector(out.reshape(-1))
 
+    @property
+    def tilt_prior(self) -> TiltPrior | None:
+        """The experts' tilt prior the planner ranks cells with (None: by the smoothed reward alone)."""
+        return self._tilt_prior
+
     def result(self, root_context) -> tuple[object, CoarseResult | None, float, str | None]:
         """(volume, CoarseResult, compounding seconds, error) in a root or own context."""
         try:

@@ -560,6 +560,11 @@ class FineSearchSupervisor(LeafSystem):
         ``MakeAcquisitionDiagram``: the scenario's, resolved for the phantom's kind)."""
         return self._fine
 
+    @property
+    def tilt_prior(self) -> TiltPrior | None:
+        """The experts' tilt prior this supervisor lowers its compared scores by (None: off)."""
+        return self._tilt_prior
+
     def summary(self, root_context) -> dict:
         """Phase, coarse vector, final offset, moves and the search history from a root context.
 

@@ -6,6 +6,7 @@ what the scan is made of: the B-mode model, the controller, the compounding).
 """
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -89,6 +90,26 @@ def test_diagram_runs_the_fine_search_config_of_the_phantoms_kind():
         assert handles.supervisor.fine.coarse_prior_position is on_position, name
 
 
+def test_diagram_takes_the_tilt_prior_from_the_reward_checkpoint():
+    from types import SimpleNamespace
+
+    from sonographer.diagrams.acquisition import MakeAcquisitionDiagram
+
+    scorer = DarkBandScorer()
+    _, handles = MakeAcquisitionDiagram(short_scan_scenario(), scorer)
+    assert handles.tilt_prior is None  # a scorer without a checkpoint has no experts' tilt
+    scorer.checkpoint = SimpleNamespace(tilt_prior={"rx_mean_deg": -1.0, "rx_std_deg": 0.5})
+    _, handles = MakeAcquisitionDiagram(short_scan_scenario(), scorer)
+    prior = handles.tilt_prior
+    assert prior.weight == 0.05 and math.degrees(prior.center_rad) == pytest.approx(-1.0)
+    assert math.degrees(prior.scale_rad) == pytest.approx(10.0)  # the short scan's R_x step
+    assert handles.supervisor.tilt_prior is prior and handles.planner.tilt_prior is prior
+    scenario = short_scan_scenario()
+    scenario.planner.tilt_prior_weight = 0.0
+    _, handles = MakeAcquisitionDiagram(scenario, scorer)
+    assert handles.tilt_prior is None and handles.supervisor.tilt_prior is None
+
+
 def _pinned(report):
     keys = ("status", "sweep_frames", "n_coarse_images", "fine_moves", "sim_time_s", "e_d_mm", "e_r_deg",
             "coarse_e_d_mm", "coarse_e_r_deg", "max_force_N", "fine_best_reward", "chosen_candidate",
@@ -109,6 +130,7 @@ def test_short_scan_regression():
     assert r["max_force_N"] < 25.0
     assert r["safety_stopped"] is False
     assert r["fine_turn_margin"] == 0.0 and r["fine_coarse_prior_position"] is False  # the vessel's defaults
+    assert r["tilt_prior"] is None  # the stand-in scorer has no checkpoint, so no experts' tilt
     # Ten search moves plus the live checks of the other coarse candidates (R_x bands {0}, {10} deg:
     # one more) and the return to the chosen one when it was not the last checked.
     n_cand = len(r["coarse_candidates"])

@@ -48,6 +48,17 @@ def test_brightness_shifts_within_range():
     assert min(shifts) >= -25 and max(shifts) <= 25 and np.std(shifts) > 5
 
 
+def test_gain_change_is_the_log_compressions_offset_with_clipping():
+    # -18 dB (66 -> 48 dB) at an 88 dB dynamic range: 255 / 88 * 18 = 52.2 grey levels darker; the
+    # dim speckle below that clips to black, as the synthesizer's compression does.
+    image = np.array([[10, 100, 250]], np.uint8)
+    out = augment_image(image, np.random.default_rng(0), _only(gain_p=1.0, gain_db=(-18.0, -18.0)))
+    np.testing.assert_array_equal(out, [[0, round(100 - 18 * 255 / 88), round(250 - 18 * 255 / 88)]])
+    bright = augment_image(image, np.random.default_rng(0), _only(gain_p=1.0, gain_db=(6.0, 6.0)))
+    assert bright[0, 2] == 255 and bright[0, 0] == round(10 + 6 * 255 / 88)
+    assert AugmentConfig().gain_p == 0.0  # off by default: not one of the paper's transformations
+
+
 def test_gamma_keeps_black_and_white_and_changes_midtones():
     image = np.array([[0, 128, 255]], np.uint8)
     outs = np.stack([augment_image(image, np.random.default_rng(s), _only(gamma_p=1.0)) for s in range(20)])

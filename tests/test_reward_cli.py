@@ -52,6 +52,15 @@ def test_clean_train_evaluate_round_trip(tmp_path, capsys):
     assert {"spearman", "last_frame_reward", "per_phantom", "demonstrations"} <= set(ev)
     assert len(ev["demonstrations"]) == 9 and "synthetic" in ev["per_phantom"]
     assert plot.stat().st_size > 1000
+    # Calibration refits on the training demonstrations and records their final probe tilt.
+    cal, cal_report = tmp_path / "m.cal.pt", tmp_path / "cal.json"
+    capsys.readouterr()
+    assert main(["reward", "calibrate", "--model", str(ckpt), "--demos", str(folder), "--out", str(cal),
+                 "--report", str(cal_report)]) == 0
+    assert "experts' final tilt rx" in capsys.readouterr().out
+    tilt = json.loads(cal_report.read_text())["tilt_prior"]
+    assert tilt["demonstrations"] == train["train_demonstrations"] and tilt["rx_std_deg"] > 0
+    assert main(["reward", "calibrate", "--model", str(ckpt), "--demos", str(folder), "--out", str(ckpt)]) == 2
     # Bad inputs: one line, exit code 2.
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")

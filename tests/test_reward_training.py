@@ -56,6 +56,11 @@ def test_equal_seeds_equal_weights_and_resume_equals_uninterrupted(demos, tmp_pa
 def test_resuming_with_another_architecture_is_refused(demos, tmp_path):
     config = _config("mi-gpsr", steps=40)
     train_reward(demos[:3], [], tmp_path / "m.pt", NET, config, show_progress=False, stop_after=10)
+    # Every checkpoint records its training demonstrations' final probe tilt (the loop's tilt prior).
+    from sonographer.models.checkpoint import load_checkpoint
+    from sonographer.planning.tilt_prior import fit_tilt_prior
+
+    assert load_checkpoint(tmp_path / "m.pt").tilt_prior == fit_tilt_prior(demos[:3])
     other = NetworkConfig(image_size=(32, 32), channels=(8, 16, 16), latent_dim=8, reward_hidden=(16,))
     with pytest.raises(SonographerError, match="architecture"):
         train_reward(demos[:3], [], tmp_path / "m.pt", other, config, show_progress=False)

@@ -45,6 +45,9 @@ def register(subparsers) -> None:
     p.add_argument("--normalization", choices=["unit", "standardize"], default=None,
                    help="image normalization (default unit)")
     p.add_argument("--no-augment", action="store_true", help="train without augmentation")
+    p.add_argument("--augment-gain", type=float, default=None, metavar="P",
+                   help="also change the display gain by -24..+6 dB with probability P (not in the paper; "
+                        "covers the unseen phantoms' 48 dB against 66 dB; default 0)")
     p.add_argument("--no-clean", action="store_true", help="skip the final-pose cleaning")
     p.add_argument("--significance", type=float, default=0.05, help="cleaning significance level (default 0.05)")
     p.add_argument("--seed", type=int, default=0)
@@ -102,6 +105,8 @@ def run_train(args) -> int:
         network_kwargs["normalization"] = args.normalization
     network = NetworkConfig(**network_kwargs)
     train_kwargs = {"method": args.method, "seed": args.seed, "device": args.device, "augment": not args.no_augment}
+    if args.augment_gain is not None:
+        train_kwargs["augment_gain_p"] = args.augment_gain
     for name in ("steps", "pretrain_steps", "batch_pairs", "lr", "mine_extra", "mine_steps"):
         if getattr(args, name) is not None:
             train_kwargs[name] = getattr(args, name)
