@@ -144,3 +144,16 @@ def test_shipped_checkpoints_carry_the_experts_tilt():
         # deflection under the contact force): the record must say so.
         assert abs(record["rx_mean_deg"]) < 3.0 and 0.0 < record["rx_std_deg"] < 3.0, (anatomy, record)
         assert record["n"] >= 5
+
+
+def test_tilt_prior_weight_loads_from_scenario_yaml_and_bad_values_are_refused(tmp_path):
+    from sonographer.errors import SonographerError
+    from sonographer.scenario import load_scenario
+
+    assert load_scenario().planner.tilt_prior_weight == 0.05
+    path = tmp_path / "s.yaml"
+    path.write_text("planner:\n  tilt_prior_weight: 0.0\n")
+    assert load_scenario(path).planner.tilt_prior_weight == 0.0
+    path.write_text("planner:\n  tilt_prior_weight: -0.5\n")
+    with pytest.raises(SonographerError, match="tilt_prior_weight"):
+        load_scenario(path)
