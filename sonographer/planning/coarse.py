@@ -500,7 +500,7 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
     best_flat = int(np.nanargmax(ranking))
     best = np.array(np.unravel_index(best_flat, grid.shape))
     candidates = tilt_band_candidates(grid, ranking, config.candidates, np.radians(config.candidate_rx_band_deg))
-    if not np.array_equal(candidates[0], best):  # equal smoothed values: keep nanargmax's cell first
+    if not np.array_equal(candidates[0], best):  # equal ranking values: keep nanargmax's cell first
         candidates = np.vstack([best[None], candidates[~np.all(candidates == best, axis=1)]])[:config.candidates]
     t_end = time.perf_counter()
     timings = {"grid": t_grid, "slice": float(getattr(reward_fn, "slice_s", 0.0)),
