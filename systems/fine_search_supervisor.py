@@ -222,7 +222,6 @@ class _Box:
         self.candidates: list[np.ndarray] = []
         self.candidate_k = 0
         self.candidate_rewards: list[float] = []
-        self.candidate_scores: list[float] = []      # live reward minus the tilt prior's penalty
         self.candidates_done = False
         self.extra_moves = 0
         self.goal: np.ndarray | None = None          # face pose the current move aims at (4, 4), W
@@ -239,7 +238,6 @@ class _Box:
         out.history = list(self.history)
         out.candidates, out.candidate_k = list(self.candidates), self.candidate_k
         out.candidate_rewards, out.candidates_done = list(self.candidate_rewards), self.candidates_done
-        out.candidate_scores = list(self.candidate_scores)
         out.extra_moves = self.extra_moves
         out.goal, out.correction = self.goal, self.correction.copy()
         out.prior = self.prior
@@ -359,6 +357,10 @@ class FineSearchSupervisor(LeafSystem):
         """The tilt prior's penalty of a pose vector's R_x (0 without a prior)."""
         return 0.0 if self._tilt_prior is None else float(self._tilt_prior.penalty(float(vector[3])))
 
+    def _candidate_scores(self, box: _Box) -> list[float]:
+        """The checked candidates' live rewards less their tilt penalties, in coarse-rank order."""
+        return [r - self._tilt_penalty(box.candidates[k]) for k, r in enumerate(box.candidate_rewards)]
+
     def _target(self, box: _Box, offset: np.ndarray) -> np.ndarray:
         """Sets the goal to the search offset's pose and returns its command (see :meth:`_goal_command`)."""
         box.goal = offset_pose(box.coarse_vector, offset)
@@ -421,7 +423,6 @@ class FineSearchSupervisor(LeafSystem):
         reward = float(self.GetInputPort("reward").Eval(context)[0])
         penalty = self._tilt_penalty(box.candidates[box.candidate_k])
         box.candidate_rewards.append(reward)
-        box.candidate_scores.append(reward - penalty)
         box.history.append({"time_s": t, "offset": np.zeros(4), "reward": reward, "candidate": box.candidate_k,
                             "tilt_penalty": penalty,
                             "vector": box.candidates[box.candidate_k].copy(),
@@ -433,7 +434,7 @@ class FineSearchSupervisor(LeafSystem):
             box.extra_moves += 1
             self._approach(box, X_here, box.candidates[box.candidate_k])
         else:
-            best = choose_candidate(box.candidate_scores, self._fine.turn_margin)
+            best = choose_candidate(self._candidate_scores(box), self._fine.turn_margin)
             box.coarse_vector = box.candidates[best]
             box.candidates_done = True
             if best != box.candidate_k:
@@ -586,6 +587,6 @@ class FineSearchSupervisor(LeafSystem):
                                                                      if k < len(box.candidate_rewards) else None)}
                                for k, v in enumerate(box.candidates)],
                 "corrections": box.total_corrections,
-                "chosen_candidate": (choose_candidate(box.candidate_scores, self._fine.turn_margin)
-                                     if box.candidate_scores else 0),
+                "chosen_candidate": (choose_candidate(self._candidate_scores(box), self._fine.turn_margin)
+                                     if box.candidate_rewards else 0),
                 "history": list(box.history)}
