@@ -37,6 +37,8 @@ def run_phantom(args: argparse.Namespace) -> int:
         for name in list_phantoms(include_calibration=True):
             ph = get_phantom(name)
             print(f"{name:20s} {ph.kind:11s} {ph.material:4s} target {ph.target_kind:5s}  {ph.description}")
+        print("and randomized training phantoms <kind>_random_<seed> (kind vessel, kidney or heart; any seed >= 0),"
+              " e.g. heart_random_0: see sonographer.imaging.random_phantoms")
         return 0
     if not args.phantom or not args.out:
         raise SonographerError("give --phantom NAME and --out PNG (or --list)")

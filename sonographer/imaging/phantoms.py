@@ -33,6 +33,9 @@ name                      block  what differs
                                  sparser texture
 ========================  =====  ====================================================================
 
+Besides these, ``<kind>_random_<seed>`` (``vessel_random_3``, ``heart_random_12``, ...) names a
+randomized training phantom of that anatomy (:mod:`sonographer.imaging.random_phantoms`).
+
 Units: metres inside, as everywhere; the table above quotes mm for reading.
 """
 
@@ -462,8 +465,13 @@ def _build(name: str) -> Phantom:
                 f" and an anechoic cylindrical cyst ({2 * CYST_RADIUS_M * 1e3:.0f} mm, "
                 f"{CYST_DEPTH_M * 1e3:.0f} mm deep, along y_Ph)" if vessels else ""),
             vessels=vessels, target_index=0)
+    from sonographer.imaging.random_phantoms import build_random_phantom, parse_random_phantom_name
+
+    if parse_random_phantom_name(name) is not None:
+        return build_random_phantom(name)
     raise SonographerError(f"unknown phantom {name!r}; known phantoms: "
-                           f"{', '.join(list_phantoms(include_calibration=True))}")
+                           f"{', '.join(list_phantoms(include_calibration=True))}, "
+                           "and the randomized training phantoms <kind>_random_<seed> (kind vessel, kidney or heart)")
 
 
 CYST_RADIUS_M = 0.003
@@ -485,7 +493,8 @@ def list_phantoms(include_calibration: bool = False) -> list[str]:
 
 
 def get_phantom(name: str) -> Phantom:
-    """Returns the built-in phantom ``name``; an unknown name raises :class:`SonographerError`."""
+    """Returns the built-in phantom ``name`` or the randomized one ``<kind>_random_<seed>``; an unknown
+    name raises :class:`SonographerError`."""
     if name not in _CACHE:
         _CACHE[name] = _build(str(name))
     return _CACHE[name]
