@@ -92,7 +92,10 @@ def record_in_station(config, plan: ExpertPlan, index: int):
     simulator.AdvanceTo(t_end + 1e-6)
     stopped = station.GetOutputPort("safety_stopped").Eval(station.GetMyContextFromRoot(context))[0]
     if stopped > 0.5:
-        raise SonographerError(f"demonstration {index}: the station's safety stop latched during the recording")
+        raise SonographerError(
+            f"demonstration {index}: the station's safety stop latched during the recording (contact force above "
+            f"{scenario.controller.safety_force_limit_n:g} N, e.g. where the expert's path runs over the block's "
+            "edge); try another --seed, or --kinematic")
     seq = recorder.sequence(context)
     keep = np.flatnonzero((seq.timestamps_s >= t0 - 1e-9) & (seq.timestamps_s <= t_end + 1e-9))
     if len(keep) < 2:
