@@ -109,3 +109,19 @@ def test_expert_fans_about_the_target_depth():
     # (0, 0), the default, leaves the fan out.
     old = plan_demonstration(X_PhT, "point", seed=7)
     assert len(old.waypoints) == 5 and np.max(np.abs(old.offsets[:, 2])) < np.deg2rad(12)
+
+
+def test_kinematic_recording_on_a_randomized_phantom_ends_at_its_standard_pose(tmp_path):
+    from sonographer.geometry import probe_vector_from_pose
+    from sonographer.imaging.phantoms import get_phantom
+
+    phantom = get_phantom("heart_random_1")  # yawed -14 deg, centre off the block's middle
+    config = RecordConfig("heart_random_1", count=1, seed=5, rows=48, cols=48, mode="kinematic", expert=FAST)
+    record_demonstrations(config, tmp_path / "demos", show_progress=False)
+    (demo,) = load_demonstrations([tmp_path / "demos"])
+    assert demo.phantom == "heart_random_1"
+    final = probe_vector_from_pose(demo.X_RefI[-1])
+    target = probe_vector_from_pose(phantom.standard_pose_Ph())
+    # Within the expert's human-like scatter (0.5 mm lateral, 0.7 mm along the axis, 1.5 deg yaw).
+    assert np.linalg.norm(final[:2] - target[:2]) < 0.003
+    assert abs(np.angle(np.exp(1j * (final[5] - target[5])))) < np.deg2rad(5.0)
