@@ -123,5 +123,5 @@ def test_kinematic_recording_on_a_randomized_phantom_ends_at_its_standard_pose(t
     final = probe_vector_from_pose(demo.X_RefI[-1])
     target = probe_vector_from_pose(phantom.standard_pose_Ph())
     # Within the expert's human-like scatter (0.5 mm lateral, 0.7 mm along the axis, 1.5 deg yaw).
-    assert np.linalg.norm(final[:2] - target[:2]) < 0.003
+    assert np.linalg.norm(final[:2] - target[:2]) < 0.0015  # heart_seen's target is 2.4 mm away
     assert abs(np.angle(np.exp(1j * (final[5] - target[5])))) < np.deg2rad(5.0)
