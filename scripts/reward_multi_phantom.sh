@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Multi-phantom (domain-randomized) reward training, seventh session (docs/reward.md, "Seventh session").
+#
+# Per anatomy: the seen phantom's 10 demonstrations (as for the shipped single-phantom checkpoints) plus
+# 8 station demonstrations on each of six randomized phantoms <anatomy>_random_<k>
+# (sonographer.imaging.random_phantoms); cleaning per phantom, 6 clean demonstrations drawn per phantom
+# (5 train + 1 validation), 6000 steps, otherwise the shipped flags.  MI-GPSR with seeds 0, 1, 2 and
+# their mean-reward ensemble (calibrated on the training demonstrations) is the result; GPSR and PTR
+# (seed 0) are trained on the same data for the comparison table.  Every model is evaluated on the seen
+# phantom's test demonstrations and on the unseen phantom's (48 dB).
+#
+# kidney_random_2 is not used: the station's safety stop latched in its first demonstration (the
+# expert's path ran over the block's edge), so the kidney uses random phantoms 0, 1, 3, 4, 5, 6.
+#
+# Usage: scripts/reward_multi_phantom.sh [SEEN_DEMOS] [FAN_DEMOS] [RANDOM_DEMOS] [OUT]
+#        (defaults runs/demos_station runs/demos_fan runs/demos_rand runs/rand); SEEN_DEMOS must hold
+#        the <anatomy>_seen, _seen_test and _unseen sets of scripts/reward_record_station.sh, FAN_DEMOS the
+#        fanned kidney_seen set of scripts/make_default_checkpoint.sh.  Sets already recorded are kept.
+# Cost on the 2-core machine: recording about 2 minutes per set, MI-GPSR about 15 minutes per model with
+# two trainings side by side.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi
+SEEN=${1:-runs/demos_station}
+FAN=${2:-runs/demos_fan}
+RAND=${3:-runs/demos_rand}
+OUT=${4:-runs/rand}
+export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+FLAGS=(--select 6 --validation 1 --steps 6000 --image-size 64 64 --channels 8 16 32 32 --pool-rows
+       --normalization standardize)
+mkdir -p "$OUT"
+
+record() {  # anatomy k seed [extra flags]
+  local a=$1 k=$2 seed=$3; shift 3
+  if ! ls "$RAND/${a}_random_$k"/*.igs.mha >/dev/null 2>&1; then
+    sonographer demos record --phantom "${a}_random_$k" --count 8 --seed "$seed" --rows 128 --cols 128 \
+      --station "$@" --out "$RAND/${a}_random_$k"
+  fi
+}
+
+for a in vessel heart kidney; do
+  case $a in
+    vessel) ks="0 1 2 3 4 5"; base=300; seen="$SEEN/vessel_seen"; extra=() ;;
+    heart)  ks="0 1 2 3 4 5"; base=310; seen="$SEEN/heart_seen"; extra=() ;;
+    kidney) ks="0 1 3 4 5 6"; base=320; seen="$FAN/kidney_seen"; extra=(--fan-deg 6 14) ;;
+  esac
+  dirs=("$seen")
+  for k in $ks; do
+    record "$a" "$k" $((base + k)) "${extra[@]}"
+    dirs+=("$RAND/${a}_random_$k")
+  done
+  train() {  # tag method seed
+    local name="$OUT/$1_$2_$a"
+    sonographer train --method "$2" --demos "${dirs[@]}" --out "$name.pt" "${FLAGS[@]}" --seed "$3" \
+      --report "$name.train.json"
+    evaluate_calibrated "$name"
+  }
+  evaluate_calibrated() {  # checkpoint stem: calibrate on the training demonstrations, evaluate both splits
+    sonographer reward calibrate --model "$1.pt" --demos "${dirs[@]}" --out "$1.cal.pt" --report "$1.cal.json"
+    for split in seen_test unseen; do
+      sonographer reward evaluate --model "$1.cal.pt" --demos "$SEEN/${a}_$split" \
+        --report "$1.$split.json" --plot "$1.$split.png"
+    done
+  }
+  train r7 mi-gpsr 0
+  train r7s1 mi-gpsr 1
+  train r7s2 mi-gpsr 2
+  sonographer reward ensemble --models "$OUT/r7_mi-gpsr_$a.pt" "$OUT/r7s1_mi-gpsr_$a.pt" "$OUT/r7s2_mi-gpsr_$a.pt" \
+    --out "$OUT/ens_mi-gpsr_$a.pt"
+  evaluate_calibrated "$OUT/ens_mi-gpsr_$a"
+  train r7 gpsr 0
+  train r7 ptr 0
+done
+python scripts/reward_multi_table.py "$OUT"
