@@ -31,17 +31,26 @@ from sonographer.models.networks import preprocess_images
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
 DEFAULT_CHECKPOINTS = {"vessel": "mi_gpsr_vessel.pt", "heart": "mi_gpsr_heart.pt", "kidney": "mi_gpsr_kidney.pt"}
+"""The loop's default reward models: MI-GPSR trained on the seen phantom of each anatomy (one phantom)."""
+
+MULTI_PHANTOM_CHECKPOINTS = {"vessel": "mi_gpsr_vessel_multi.pt", "heart": "mi_gpsr_heart_multi.pt",
+                             "kidney": "mi_gpsr_kidney_multi.pt"}
+"""MI-GPSR trained on the seen phantom and six randomized phantoms of each anatomy, a three-seed ensemble
+(``scripts/reward_multi_phantom.sh``; docs/reward.md, "Seventh session"): better on unseen phantoms."""
 
 
-def default_checkpoint(anatomy: str = "vessel") -> Path:
-    """Path of the shipped MI-GPSR checkpoint for ``anatomy`` ("vessel", "heart", "kidney")."""
-    if anatomy not in DEFAULT_CHECKPOINTS:
-        raise SonographerError(f"no default reward checkpoint for {anatomy!r}; shipped: "
-                               f"{', '.join(DEFAULT_CHECKPOINTS)}")
-    path = CHECKPOINT_DIR / DEFAULT_CHECKPOINTS[anatomy]
+def default_checkpoint(anatomy: str = "vessel", multi_phantom: bool = False) -> Path:
+    """Path of the shipped MI-GPSR checkpoint for ``anatomy`` ("vessel", "heart", "kidney").
+
+    ``multi_phantom`` picks the model trained on the seen and six randomized phantoms
+    (:data:`MULTI_PHANTOM_CHECKPOINTS`) instead of the one-phantom default (:data:`DEFAULT_CHECKPOINTS`)."""
+    table = MULTI_PHANTOM_CHECKPOINTS if multi_phantom else DEFAULT_CHECKPOINTS
+    if anatomy not in table:
+        raise SonographerError(f"no default reward checkpoint for {anatomy!r}; shipped: {', '.join(table)}")
+    path = CHECKPOINT_DIR / table[anatomy]
     if not path.is_file():
-        raise SonographerError(f"the default {anatomy} checkpoint {path} is missing; make it with "
-                               "scripts/make_default_checkpoint.sh")
+        maker = "scripts/reward_multi_phantom.sh" if multi_phantom else "scripts/make_default_checkpoint.sh"
+        raise SonographerError(f"the default {anatomy} checkpoint {path} is missing; make it with {maker}")
     return path
 
 

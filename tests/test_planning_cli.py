@@ -13,6 +13,22 @@ def test_scan_with_missing_model_is_a_clear_error(capsys, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_scan_refuses_a_model_and_the_multi_phantom_model_together(capsys, tmp_path):
+    argv = ["scan", "--model", "a.pt", "--multi-phantom-model", "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    assert "not both" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_multi_phantom_checkpoints_are_shipped_beside_the_defaults():
+    from sonographer.models.scoring import DEFAULT_CHECKPOINTS, MULTI_PHANTOM_CHECKPOINTS, default_checkpoint
+
+    assert set(MULTI_PHANTOM_CHECKPOINTS) == set(DEFAULT_CHECKPOINTS)
+    for kind in MULTI_PHANTOM_CHECKPOINTS:
+        multi, single = default_checkpoint(kind, multi_phantom=True), default_checkpoint(kind)
+        assert multi.is_file() and multi != single and multi.parent == single.parent
+
+
 def test_scan_with_bad_scenario_is_a_clear_error(capsys, tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("fine_search: {strategy: spiral}\n")

@@ -27,3 +27,28 @@ def test_default_checkpoint_prefers_the_standard_plane(anatomy):
     r = scorer.score(images)
     assert np.all((r >= 0) & (r <= 1))
     assert r[0] > 0.7 and r[0] > r[1:].max() + 0.2, r
+
+
+@pytest.mark.parametrize("anatomy", sorted(DEFAULT_CHECKPOINTS))
+def test_multi_phantom_checkpoint_prefers_the_unseen_phantoms_standard_plane(anatomy):
+    """The multi-phantom ensemble (seen + six randomized phantoms, 66 dB) on the unseen phantom at 48 dB."""
+    from sonographer.demos.recording import lowered_to_contact
+    from sonographer.imaging.bmode import BModeSimulator
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.imaging.presets import default_preset_name, get_preset
+    from sonographer.models.checkpoint import load_checkpoint
+
+    path = default_checkpoint(anatomy, multi_phantom=True)
+    assert path.stat().st_size < 5e6
+    checkpoint = load_checkpoint(path)
+    assert checkpoint.method == "mi-gpsr" and checkpoint.calibration is not None
+    assert checkpoint.tilt_prior is not None
+    phantom = get_phantom(f"{anatomy}_unseen")
+    preset = get_preset(default_preset_name(phantom.kind), gain_db=48.0)
+    sim = BModeSimulator(phantom, preset, geometry=preset.geometry(128, 128), seed=0)
+    X_PhT = phantom.target_pose_Ph()
+    offsets = [(0, 0, 0, 0, 0), (0, 0.010, 0, 0, 0), (0, 0.006, 0, 0, np.deg2rad(40)), (0, 0, 0, 0, np.deg2rad(60))]
+    images = np.stack([sim.image(lowered_to_contact(offset_pose(X_PhT, np.array(o)), 0.001), 5.0) for o in offsets])
+    r = RewardScorer(checkpoint).score(images)
+    assert np.all((r >= 0) & (r <= 1))
+    assert r[0] > 0.7 and r[0] > r[1:].max() + 0.2, r

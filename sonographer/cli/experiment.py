@@ -41,6 +41,9 @@ def register(subparsers) -> None:
                         help="fine-search strategy (default: the scenario's)")
     parser.add_argument("--model", action="append", default=[], metavar="ANATOMY=CKPT",
                         help="reward checkpoint for an anatomy kind (vessel, kidney, heart); repeatable")
+    parser.add_argument("--multi-phantom-models", action="store_true",
+                        help="use the shipped multi-phantom reward models (trained on the seen and six randomized "
+                             "phantoms) for the anatomies without --model")
     parser.add_argument("--processes", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--ray", default=None, metavar="ADDRESS",
                         help="run the trials on a Ray cluster at ADDRESS ('local' starts one; needs the ray extra)")
@@ -80,6 +83,12 @@ def run_experiment_command(args: argparse.Namespace) -> int:
         if not Path(path).is_file():
             raise SonographerError(f"--model {item!r}: checkpoint {path} not found")
         models.append((kind, path))
+    if args.multi_phantom_models:
+        from sonographer.models.scoring import MULTI_PHANTOM_CHECKPOINTS, default_checkpoint
+
+        given = {kind for kind, _ in models}
+        models += [(kind, str(default_checkpoint(kind, multi_phantom=True)))
+                   for kind in MULTI_PHANTOM_CHECKPOINTS if kind not in given]
     report_path = check_output_path(args.report, [resolve_scenario_path(args.scenario)] + [m[1] for m in models])
     plot_path = Path(args.plot) if args.plot else report_path.with_suffix(".png")
     config = ExperimentConfig(anatomies=list(args.anatomies), rotations_deg=list(args.rotations), trials=args.trials,

@@ -29,6 +29,9 @@ def register(subparsers) -> None:
     parser.add_argument("--scenario", default="default", help="built-in scenario name or YAML path (default: default)")
     parser.add_argument("--model", default=None, metavar="CKPT",
                         help="reward checkpoint (default: the shipped model for the phantom's anatomy)")
+    parser.add_argument("--multi-phantom-model", action="store_true",
+                        help="without --model: the shipped multi-phantom model of the anatomy (trained on the seen "
+                             "and six randomized phantoms) instead of the one-phantom default")
     parser.add_argument("--strategy", default=None, choices=("grid", "pattern", "golden"),
                         help="fine-search strategy (default: the scenario's fine_search.strategy)")
     parser.add_argument("--out", default="scan_output", metavar="DIR",
@@ -62,11 +65,12 @@ def register_bench(bench_subparsers) -> None:
     parser.set_defaults(func=run_bench_fine_search)
 
 
-def load_scorer(model: str | None, anatomy: str):
-    """The RewardScorer of ``model`` or the shipped checkpoint for ``anatomy``."""
+def load_scorer(model: str | None, anatomy: str, multi_phantom: bool = False):
+    """The RewardScorer of ``model`` or the shipped checkpoint for ``anatomy`` (the multi-phantom one if
+    ``multi_phantom``)."""
     from sonographer.models.scoring import RewardScorer, default_checkpoint
 
-    path = Path(model) if model else default_checkpoint(anatomy)
+    path = Path(model) if model else default_checkpoint(anatomy, multi_phantom=multi_phantom)
     return RewardScorer.from_checkpoint(path), path
 
 
@@ -118,13 +122,16 @@ def run_scan_command(args: argparse.Namespace) -> int:
     from sonographer.diagrams.acquisition import RunScan, match_live_image_size
     from sonographer.imaging.phantoms import get_phantom
     from sonographer.cli._meshcat import start_meshcat, write_html_replay
+    from sonographer.errors import SonographerError
     from sonographer.reporting import check_output_path, write_json_report
     from sonographer.scenario import resolve_scenario_path
     from sonographer.tracked.volume import write_volume
 
+    if args.model and args.multi_phantom_model:
+        raise SonographerError("give --model CKPT or --multi-phantom-model, not both")
     scenario = scan_scenario(args)
     phantom = get_phantom(scenario.phantom.name)
-    scorer, model_path = load_scorer(args.model, phantom.kind)
+    scorer, model_path = load_scorer(args.model, phantom.kind, args.multi_phantom_model)
     match_live_image_size(scenario, scorer, resolve_scenario_path(args.scenario))  # unless the file sets it
     inputs = [resolve_scenario_path(args.scenario), model_path]
     out = Path(args.out)
