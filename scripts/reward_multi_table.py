@@ -9,6 +9,9 @@ import json
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from reward_table import write_table  # noqa: E402  (the same table layout)
+
 SPLITS = ("seen_test", "unseen")
 
 
@@ -39,25 +42,7 @@ def main(out_dir: str) -> None:
     order = {"ptr": 0, "gpsr": 1, "mi-gpsr": 2}
     rows.sort(key=lambda r: (r["anatomy"], order.get(r["method"], 9), r["tag"]))
 
-    def cell(d: dict, key: str) -> str:
-        return f"{d[key]:.3f}" if d.get(key) is not None else "-"
-
-    lines = ["| anatomy | model | seen phantom, unseen demos: Spearman | last frame raw (min) | calibrated (min) "
-             "| unseen phantom: Spearman | last frame raw (min) | calibrated (min) | train s |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        cells = []
-        for split in SPLITS:
-            d = r.get(split, {})
-            cells.append(f"{cell(d, 'spearman')} | {cell(d, 'last_frame_reward')} ({cell(d, 'min_last_frame_reward')}) "
-                         f"| {cell(d, 'calibrated_last_frame_reward')} ({cell(d, 'calibrated_min_last_frame_reward')})")
-        seconds = f"{r['train_seconds']:.0f}" if "train_seconds" in r else "-"
-        lines.append(f"| {r['anatomy']} | {r['model']} | {cells[0]} | {cells[1]} | {seconds} |")
-    text = "\n".join(lines) + "\n"
-    (out / "table.md").write_text(text)
-    (out / "table.json").write_text(json.dumps(rows, indent=2) + "\n")
-    print(text)
-
+    write_table(out, rows, "model")
 
 if __name__ == "__main__":
     main(sys.argv[1] if len(sys.argv) > 1 else "runs/rand")

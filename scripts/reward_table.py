@@ -38,23 +38,31 @@ def main(out_dir: str) -> None:
         rows.append(row)
     order = {"ptr": 0, "gpsr": 1, "mi-gpsr": 2}
     rows.sort(key=lambda r: (r["anatomy"], order.get(r["method"], 9)))
-    lines = ["| anatomy | method | seen phantom, unseen demos: Spearman | last frame raw (min) | calibrated (min) "
+    write_table(out, rows, "method")
+
+
+def _cell(d: dict, key: str) -> str:
+    return f"{d[key]:.3f}" if d.get(key) is not None else "-"
+
+
+def write_table(out: Path, rows: list[dict], label: str) -> None:
+    """Writes ``rows`` (dicts with "anatomy", ``label``, optional "seen_test" / "unseen" figures and
+    "train_seconds") to out/table.md and out/table.json, and prints the markdown."""
+    lines = [f"| anatomy | {label} | seen phantom, unseen demos: Spearman | last frame raw (min) | calibrated (min) "
              "| unseen phantom: Spearman | last frame raw (min) | calibrated (min) | train s |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        s, u = r.get("seen_test", {}), r.get("unseen", {})
-        fmt = lambda d, k: f"{d[k]:.3f}" if k in d and d[k] is not None else "-"
-        lines.append(f"| {r['anatomy']} | {r['method']} | {fmt(s, 'spearman')} | {fmt(s, 'last_frame_reward')} "
-                     f"({fmt(s, 'min_last_frame_reward')}) | {fmt(s, 'calibrated_last_frame_reward')} "
-                     f"({fmt(s, 'calibrated_min_last_frame_reward')}) | {fmt(u, 'spearman')} | "
-                     f"{fmt(u, 'last_frame_reward')} ({fmt(u, 'min_last_frame_reward')}) | "
-                     f"{fmt(u, 'calibrated_last_frame_reward')} ({fmt(u, 'calibrated_min_last_frame_reward')}) | "
-                     f"{r.get('train_seconds', 0):.0f} |")
+        cells = []
+        for split in ("seen_test", "unseen"):
+            d = r.get(split, {})
+            cells.append(f"{_cell(d, 'spearman')} | {_cell(d, 'last_frame_reward')} ({_cell(d, 'min_last_frame_reward')}) "
+                         f"| {_cell(d, 'calibrated_last_frame_reward')} ({_cell(d, 'calibrated_min_last_frame_reward')})")
+        seconds = f"{r['train_seconds']:.0f}" if "train_seconds" in r else "-"
+        lines.append(f"| {r['anatomy']} | {r[label]} | {cells[0]} | {cells[1]} | {seconds} |")
     text = "\n".join(lines) + "\n"
     (out / "table.md").write_text(text)
     (out / "table.json").write_text(json.dumps(rows, indent=2) + "\n")
     print(text)
-
 
 if __name__ == "__main__":
     main(sys.argv[1] if len(sys.argv) > 1 else "runs/reward_experiment")
