@@ -21,7 +21,8 @@ def test_names_parse_and_build_through_get_phantom():
     assert "vessel_random_5" not in list_phantoms()  # the built-in list stays the six named phantoms
 
 
-@pytest.mark.parametrize("bad", ["heart_random_", "heart_random_x", "liver_random_1", "heart_random_-1"])
+@pytest.mark.parametrize("bad", ["heart_random_", "heart_random_x", "liver_random_1", "heart_random_-1",
+                                 "heart_random_01"])
 def test_bad_names_are_refused_with_the_pattern(bad):
     with pytest.raises(SonographerError) as err:
         get_phantom(bad)

@@ -37,7 +37,7 @@ from sonographer.errors import SonographerError
 RANDOM_KINDS: tuple[str, ...] = ("vessel", "kidney", "heart")
 """Anatomies that have randomized phantoms."""
 
-_NAME = re.compile(r"^(vessel|kidney|heart)_random_(\d{1,9})$")
+_NAME = re.compile(r"^(vessel|kidney|heart)_random_(0|[1-9]\d{0,8})$")  # one name per phantom: no leading zeros
 
 
 def random_phantom_name(kind: str, seed: int) -> str:
