@@ -38,6 +38,20 @@ record() {  # anatomy k seed [extra flags]
   fi
 }
 
+train() {  # tag method seed (uses the loop's $a and dirs)
+  local name="$OUT/$1_$2_$a"
+  sonographer train --method "$2" --demos "${dirs[@]}" --out "$name.pt" "${FLAGS[@]}" --seed "$3" \
+    --report "$name.train.json"
+  evaluate_calibrated "$name"
+}
+evaluate_calibrated() {  # checkpoint stem: calibrate on the training demonstrations, evaluate both splits
+  sonographer reward calibrate --model "$1.pt" --demos "${dirs[@]}" --out "$1.cal.pt" --report "$1.cal.json"
+  for split in seen_test unseen; do
+    sonographer reward evaluate --model "$1.cal.pt" --demos "$SEEN/${a}_$split" \
+      --report "$1.$split.json" --plot "$1.$split.png"
+  done
+}
+
 for a in vessel heart kidney; do
   case $a in
     vessel) ks="0 1 2 3 4 5"; base=300; seen="$SEEN/vessel_seen"; extra=() ;;
@@ -49,19 +63,6 @@ for a in vessel heart kidney; do
     record "$a" "$k" $((base + k)) "${extra[@]}"
     dirs+=("$RAND/${a}_random_$k")
   done
-  train() {  # tag method seed
-    local name="$OUT/$1_$2_$a"
-    sonographer train --method "$2" --demos "${dirs[@]}" --out "$name.pt" "${FLAGS[@]}" --seed "$3" \
-      --report "$name.train.json"
-    evaluate_calibrated "$name"
-  }
-  evaluate_calibrated() {  # checkpoint stem: calibrate on the training demonstrations, evaluate both splits
-    sonographer reward calibrate --model "$1.pt" --demos "${dirs[@]}" --out "$1.cal.pt" --report "$1.cal.json"
-    for split in seen_test unseen; do
-      sonographer reward evaluate --model "$1.cal.pt" --demos "$SEEN/${a}_$split" \
-        --report "$1.$split.json" --plot "$1.$split.png"
-    done
-  }
   train r7 mi-gpsr 0
   train r7s1 mi-gpsr 1
   train r7s2 mi-gpsr 2
