@@ -64,5 +64,6 @@ def write_table(out: Path, rows: list[dict], label: str) -> None:
     (out / "table.json").write_text(json.dumps(rows, indent=2) + "\n")
     print(text)
 
+
 if __name__ == "__main__":
     main(sys.argv[1] if len(sys.argv) > 1 else "runs/reward_experiment")

@@ -27,6 +27,9 @@ def test_bad_names_are_refused_with_the_pattern(bad):
     with pytest.raises(SonographerError) as err:
         get_phantom(bad)
     assert "<kind>_random_<seed>" in str(err.value)
+
+
+def test_random_phantom_name_refuses_unknown_kinds_and_negative_seeds():
     with pytest.raises(SonographerError):
         random_phantom_name("liver", 1)
     with pytest.raises(SonographerError):

@@ -20,13 +20,16 @@ def test_scan_refuses_a_model_and_the_multi_phantom_model_together(capsys, tmp_p
     assert not (tmp_path / "out").exists()
 
 
-def test_multi_phantom_checkpoints_are_shipped_beside_the_defaults():
-    from sonographer.models.scoring import DEFAULT_CHECKPOINTS, MULTI_PHANTOM_CHECKPOINTS, default_checkpoint
+def test_multi_phantom_models_fill_in_the_kinds_without_an_explicit_model(tmp_path):
+    from sonographer.cli.experiment import resolve_models
+    from sonographer.models.scoring import default_checkpoint
 
-    assert set(MULTI_PHANTOM_CHECKPOINTS) == set(DEFAULT_CHECKPOINTS)
-    for kind in MULTI_PHANTOM_CHECKPOINTS:
-        multi, single = default_checkpoint(kind, multi_phantom=True), default_checkpoint(kind)
-        assert multi.is_file() and multi != single and multi.parent == single.parent
+    mine = tmp_path / "heart.pt"
+    mine.write_bytes(b"")
+    assert resolve_models([f"heart={mine}"]) == [("heart", str(mine))]
+    models = dict(resolve_models([f"heart={mine}"], multi_phantom=True))
+    assert models == {"heart": str(mine), "vessel": str(default_checkpoint("vessel", multi_phantom=True)),
+                      "kidney": str(default_checkpoint("kidney", multi_phantom=True))}
 
 
 def test_scan_with_bad_scenario_is_a_clear_error(capsys, tmp_path):

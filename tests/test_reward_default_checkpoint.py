@@ -7,24 +7,30 @@ from sonographer.demos.expert import offset_pose
 from sonographer.models.scoring import DEFAULT_CHECKPOINTS, RewardScorer, default_checkpoint
 
 
-@pytest.mark.parametrize("anatomy", sorted(DEFAULT_CHECKPOINTS))
-def test_default_checkpoint_prefers_the_standard_plane(anatomy):
+def standard_plane_and_off_target_rewards(scorer: RewardScorer, phantom_name: str, gain_db: float | None = None):
+    """Rewards (4,) of 128 x 128 images of ``phantom_name`` at its standard pose, 10 mm to the side, 6 mm to the
+    side and turned 40 deg, and turned 60 deg (``gain_db`` overrides the preset's gain)."""
     from sonographer.demos.recording import lowered_to_contact
     from sonographer.imaging.bmode import BModeSimulator
     from sonographer.imaging.phantoms import get_phantom
     from sonographer.imaging.presets import default_preset_name, get_preset
 
-    path = default_checkpoint(anatomy)
-    assert path.stat().st_size < 5e6
-    scorer = RewardScorer.from_checkpoint(path)
-    assert scorer.method == "mi-gpsr" and scorer.image_shape == (128, 128)
-    phantom = get_phantom(f"{anatomy}_seen")
-    preset = get_preset(default_preset_name(phantom.kind))
+    phantom = get_phantom(phantom_name)
+    preset = get_preset(default_preset_name(phantom.kind), gain_db=gain_db)
     sim = BModeSimulator(phantom, preset, geometry=preset.geometry(128, 128), seed=0)
     X_PhT = phantom.target_pose_Ph()
     offsets = [(0, 0, 0, 0, 0), (0, 0.010, 0, 0, 0), (0, 0.006, 0, 0, np.deg2rad(40)), (0, 0, 0, 0, np.deg2rad(60))]
     images = np.stack([sim.image(lowered_to_contact(offset_pose(X_PhT, np.array(o)), 0.001), 5.0) for o in offsets])
-    r = scorer.score(images)
+    return scorer.score(images)
+
+
+@pytest.mark.parametrize("anatomy", sorted(DEFAULT_CHECKPOINTS))
+def test_default_checkpoint_prefers_the_standard_plane(anatomy):
+    path = default_checkpoint(anatomy)
+    assert path.stat().st_size < 5e6
+    scorer = RewardScorer.from_checkpoint(path)
+    assert scorer.method == "mi-gpsr" and scorer.image_shape == (128, 128)
+    r = standard_plane_and_off_target_rewards(scorer, f"{anatomy}_seen")
     assert np.all((r >= 0) & (r <= 1))
     assert r[0] > 0.7 and r[0] > r[1:].max() + 0.2, r
 
@@ -32,23 +38,13 @@ def test_default_checkpoint_prefers_the_standard_plane(anatomy):
 @pytest.mark.parametrize("anatomy", sorted(DEFAULT_CHECKPOINTS))
 def test_multi_phantom_checkpoint_prefers_the_unseen_phantoms_standard_plane(anatomy):
     """The multi-phantom ensemble (seen + six randomized phantoms, 66 dB) on the unseen phantom at 48 dB."""
-    from sonographer.demos.recording import lowered_to_contact
-    from sonographer.imaging.bmode import BModeSimulator
-    from sonographer.imaging.phantoms import get_phantom
-    from sonographer.imaging.presets import default_preset_name, get_preset
     from sonographer.models.checkpoint import load_checkpoint
 
     path = default_checkpoint(anatomy, multi_phantom=True)
-    assert path.stat().st_size < 5e6
+    assert path.stat().st_size < 5e6 and path != default_checkpoint(anatomy)  # shipped beside the default
     checkpoint = load_checkpoint(path)
     assert checkpoint.method == "mi-gpsr" and checkpoint.calibration is not None
     assert checkpoint.tilt_prior is not None
-    phantom = get_phantom(f"{anatomy}_unseen")
-    preset = get_preset(default_preset_name(phantom.kind), gain_db=48.0)
-    sim = BModeSimulator(phantom, preset, geometry=preset.geometry(128, 128), seed=0)
-    X_PhT = phantom.target_pose_Ph()
-    offsets = [(0, 0, 0, 0, 0), (0, 0.010, 0, 0, 0), (0, 0.006, 0, 0, np.deg2rad(40)), (0, 0, 0, 0, np.deg2rad(60))]
-    images = np.stack([sim.image(lowered_to_contact(offset_pose(X_PhT, np.array(o)), 0.001), 5.0) for o in offsets])
-    r = RewardScorer(checkpoint).score(images)
+    r = standard_plane_and_off_target_rewards(RewardScorer(checkpoint), f"{anatomy}_unseen", gain_db=48.0)
     assert np.all((r >= 0) & (r <= 1))
     assert r[0] > 0.7 and r[0] > r[1:].max() + 0.2, r

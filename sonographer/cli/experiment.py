@@ -61,6 +61,31 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run_experiment_command)
 
 
+def resolve_models(items: list[str], multi_phantom: bool = False) -> list[tuple[str, str]]:
+    """(anatomy kind, checkpoint path) pairs from ``--model ANATOMY=CKPT`` items; with ``multi_phantom``
+    the shipped multi-phantom checkpoint of every kind that no item names.  Bad items raise
+    :class:`SonographerError`."""
+    from pathlib import Path
+
+    from sonographer.errors import SonographerError
+
+    models = []
+    for item in items:
+        kind, sep, path = item.partition("=")
+        if not sep or not path:
+            raise SonographerError(f"--model {item!r}: use ANATOMY=CKPT, e.g. vessel=my.pt")
+        if not Path(path).is_file():
+            raise SonographerError(f"--model {item!r}: checkpoint {path} not found")
+        models.append((kind, path))
+    if multi_phantom:
+        from sonographer.models.scoring import MULTI_PHANTOM_CHECKPOINTS, default_checkpoint
+
+        given = {kind for kind, _ in models}
+        models += [(kind, str(default_checkpoint(kind, multi_phantom=True)))
+                   for kind in MULTI_PHANTOM_CHECKPOINTS if kind not in given]
+    return models
+
+
 def run_experiment_command(args: argparse.Namespace) -> int:
     import functools
     from pathlib import Path
@@ -75,20 +100,7 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     load_scenario(args.scenario)  # fail early on a bad scenario
     for name in args.anatomies:
         get_phantom(name)  # fail early on an unknown phantom
-    models = []
-    for item in args.model:
-        kind, sep, path = item.partition("=")
-        if not sep or not path:
-            raise SonographerError(f"--model {item!r}: use ANATOMY=CKPT, e.g. vessel=my.pt")
-        if not Path(path).is_file():
-            raise SonographerError(f"--model {item!r}: checkpoint {path} not found")
-        models.append((kind, path))
-    if args.multi_phantom_models:
-        from sonographer.models.scoring import MULTI_PHANTOM_CHECKPOINTS, default_checkpoint
-
-        given = {kind for kind, _ in models}
-        models += [(kind, str(default_checkpoint(kind, multi_phantom=True)))
-                   for kind in MULTI_PHANTOM_CHECKPOINTS if kind not in given]
+    models = resolve_models(args.model, args.multi_phantom_models)
     report_path = check_output_path(args.report, [resolve_scenario_path(args.scenario)] + [m[1] for m in models])
     plot_path = Path(args.plot) if args.plot else report_path.with_suffix(".png")
     config = ExperimentConfig(anatomies=list(args.anatomies), rotations_deg=list(args.rotations), trials=args.trials,

@@ -33,6 +33,7 @@ import re
 import numpy as np
 
 from sonographer.errors import SonographerError
+from sonographer.imaging import phantoms as ph
 
 RANDOM_KINDS: tuple[str, ...] = ("vessel", "kidney", "heart")
 """Anatomies that have randomized phantoms."""
@@ -57,8 +58,6 @@ def parse_random_phantom_name(name: str) -> tuple[str, int] | None:
 
 def build_random_phantom(name: str):
     """Builds the randomized phantom ``name`` (``<kind>_random_<seed>``); see the module docstring."""
-    from sonographer.imaging import phantoms as ph
-
     parsed = parse_random_phantom_name(name)
     if parsed is None:
         raise SonographerError(f"{name!r} is not a randomized phantom name (<kind>_random_<seed>, "
