@@ -163,8 +163,9 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
 def make_ensemble(members: list[Checkpoint]) -> Checkpoint:
     """One checkpoint whose reward is the mean of ``members``' rewards (a seed ensemble).
 
-    The members must be finished single models of one method, architecture and image size (DataError
-    otherwise).  The ensemble keeps the first member's training config and distance, records every
+    The members must be finished models of one method, architecture and image size (DataError
+    otherwise).  A member that is itself an ensemble contributes each of its networks, so that an
+    ensemble can be grown by more seeds (``[ens_of_3, s3, s4]`` is the ensemble of five).  The ensemble keeps the first member's training config and distance, records every
     member's path, training demonstrations and validation figure in ``info["members"]``, takes the union
     of their training demonstrations (what ``sonographer reward calibrate`` fits on), and has no
     calibration and no tilt prior: the members' calibrations do not apply to the mean; calibrate the ensemble
@@ -176,8 +177,6 @@ def make_ensemble(members: list[Checkpoint]) -> Checkpoint:
         where = f"checkpoint {m.path}"
         if m.training_state is not None:
             raise DataError(f"{where} is an unfinished training run; finish it before ensembling")
-        if m.ensemble_states:
-            raise DataError(f"{where} is already an ensemble; give its members instead")
         if m.method != first.method:
             raise DataError(f"{where} is {m.method}, {first.path} is {first.method}: ensemble one method")
         if m.network.to_dict() != first.network.to_dict() or tuple(m.image_shape) != tuple(first.image_shape):
@@ -185,15 +184,19 @@ def make_ensemble(members: list[Checkpoint]) -> Checkpoint:
                             f"({m.network.to_dict()}, {list(m.image_shape)} vs {first.network.to_dict()}, "
                             f"{list(first.image_shape)})")
     train_demos = sorted({name for m in members for name in m.info.get("train_demonstrations", [])})
-    info = {"ensemble": True, "train_demonstrations": train_demos,
-            "members": [{"path": str(m.path) if m.path else None,
-                         "train_demonstrations": m.info.get("train_demonstrations", []),
-                         "validation_demonstrations": m.info.get("validation_demonstrations", []),
-                         "best_validation_spearman": m.info.get("best_validation_spearman"),
-                         "seed": m.train.get("seed")} for m in members]}
+    records, states = [], []
+    for m in members:
+        states += [m.model_state, *m.ensemble_states]
+        records += m.info["members"] if m.ensemble_states else [
+            {"path": str(m.path) if m.path else None,
+             "train_demonstrations": m.info.get("train_demonstrations", []),
+             "validation_demonstrations": m.info.get("validation_demonstrations", []),
+             "best_validation_spearman": m.info.get("best_validation_spearman"),
+             "seed": m.train.get("seed")}]
+    info = {"ensemble": True, "train_demonstrations": train_demos, "members": records}
     return Checkpoint(method=first.method, network=first.network, image_shape=tuple(first.image_shape),
-                      model_state=first.model_state, train=dict(first.train), distance=first.distance,
-                      info=info, ensemble_states=[m.model_state for m in members[1:]])
+                      model_state=states[0], train=dict(first.train), distance=first.distance,
+                      info=info, ensemble_states=states[1:])
 
 
 def check_compatible(checkpoint: Checkpoint, method: str, network: NetworkConfig,

@@ -151,6 +151,16 @@ def pool_demonstrations(demos: Sequence[Demonstration], frames_per_demo: int = 1
     return PooledFrames(images=images, ranking=ranking)
 
 
+def focus_pair_indices(ranking: RankingData, focus_demos: Sequence[int]) -> np.ndarray:
+    """Indices (int64, (P_f,)) of the pairs of ``ranking`` whose two frames both come from demonstrations
+    ``focus_demos`` (indices into the pooled demonstrations); empty when none is given."""
+    if not len(focus_demos):
+        return np.zeros(0, dtype=np.int64)
+    in_focus = np.isin(ranking.demo_index, np.asarray(focus_demos, dtype=np.int64))
+    both = in_focus[ranking.pairs[:, 0]] & in_focus[ranking.pairs[:, 1]]
+    return np.flatnonzero(both).astype(np.int64)
+
+
 def resize_frames(frames: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """uint8 frames (N, rows, cols) resized to ``shape`` (rows, cols) with area averaging (no-op if equal)."""
     import cv2
@@ -169,11 +179,16 @@ class PairSampler:
     """
 
     def __init__(self, pooled: PooledFrames, network: NetworkConfig, seed: int = 0,
-                 augment: AugmentConfig | None = None, augment_scale: int = 2):
+                 augment: AugmentConfig | None = None, augment_scale: int = 2,
+                 focus_demos: Sequence[int] = (), focus_fraction: float = 0.0):
         self.pooled = pooled
         self.network = network
         self.augment = augment
         self.rng = np.random.default_rng(seed)
+        self.focus_pairs = focus_pair_indices(pooled.ranking, focus_demos)
+        if focus_fraction and not len(self.focus_pairs):
+            raise DataError("focus_fraction > 0 but no pair lies within the focus demonstrations")
+        self.focus_fraction = float(focus_fraction)
         if augment_scale:
             H, W = network.image_size
             shape = (min(H * augment_scale, pooled.images.shape[1]), min(W * augment_scale, pooled.images.shape[2]))
@@ -189,8 +204,14 @@ class PairSampler:
         return preprocess_images(frames, self.network)
 
     def batch(self, size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(x1 (B,1,H,W), x2 (B,1,H,W), g (B,)) for ``size`` pairs drawn uniformly with replacement."""
-        idx = self.rng.integers(0, len(self.pooled.ranking.pairs), size)
+        """(x1 (B,1,H,W), x2 (B,1,H,W), g (B,)) for ``size`` pairs drawn with replacement.
+
+        ``round(focus_fraction * size)`` of them are drawn uniformly from the pairs within the focus
+        demonstrations, the rest uniformly from all pairs (all of them when there is no focus)."""
+        n_focus = int(round(self.focus_fraction * size))
+        idx = self.rng.integers(0, len(self.pooled.ranking.pairs), size - n_focus)
+        if n_focus:
+            idx = np.concatenate([self.focus_pairs[self.rng.integers(0, len(self.focus_pairs), n_focus)], idx])
         chosen = self.pooled.ranking.pairs[idx]
         g = torch.from_numpy(self.pooled.ranking.labels[idx])
         return self.images(chosen[:, 0]), self.images(chosen[:, 1]), g

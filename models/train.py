@@ -63,6 +63,10 @@ class TrainConfig:
             estimated on 2 B + mine_extra samples (0: only the pairs' images, the paper's batch).
         mine_steps: MINE updates of T per model step (each on a new shuffle of the same detached codes).
         pretrain_steps, pretrain_batch: GPSR's VAE pre-training.
+        focus_phantom, focus_fraction: with several phantoms, this fraction of every batch's pairs is drawn
+            from the pairs within the demonstrations of ``focus_phantom`` (both frames on it), the rest
+            from all pairs as usual ("" and 0: no focus).  For training on the phantom of interest with
+            randomized phantoms beside it, so that they regularize without outnumbering it.
         val_every, checkpoint_every: in steps.
         seed: seeds weights, sampling and augmentation.
         device: "auto" (CUDA when present), "cpu" or "cuda".
@@ -88,6 +92,8 @@ class TrainConfig:
     mine_steps: int = 1
     pretrain_steps: int = 1500
     pretrain_batch: int = 32
+    focus_phantom: str = ""
+    focus_fraction: float = 0.0
     val_every: int = 250
     checkpoint_every: int = 250
     seed: int = 0
@@ -102,6 +108,11 @@ class TrainConfig:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
         if int(self.mine_extra) < 0:
             raise ConfigError(f"mine_extra must be at least 0, got {self.mine_extra}")
+        if not 0.0 <= float(self.focus_fraction) <= 1.0:
+            raise ConfigError(f"focus_fraction is a fraction in [0, 1], got {self.focus_fraction}")
+        if bool(self.focus_phantom) != (float(self.focus_fraction) > 0.0):
+            raise ConfigError("focus_phantom and focus_fraction go together: name the phantom and give a "
+                              f"fraction in (0, 1] (got {self.focus_phantom!r} and {self.focus_fraction})")
         if not 0.0 <= float(self.augment_gain_p) <= 1.0:
             raise ConfigError(f"augment_gain_p is a probability in [0, 1], got {self.augment_gain_p}")
 
@@ -278,7 +289,12 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
     pooled = pool_demonstrations(train_demos, config.frames_per_demo, mode)
     distance: GlobalDistance = pooled.ranking.distance
     augment = AugmentConfig(gain_p=config.augment_gain_p) if config.augment else None
-    sampler = PairSampler(pooled, network, seed=config.seed, augment=augment, augment_scale=config.augment_scale)
+    focus_demos = [k for k, d in enumerate(train_demos) if d.phantom == config.focus_phantom]
+    if config.focus_phantom and not focus_demos:
+        raise DataError(f"focus phantom {config.focus_phantom!r} has no training demonstrations; phantoms: "
+                        f"{', '.join(sorted({d.phantom for d in train_demos}))}")
+    sampler = PairSampler(pooled, network, seed=config.seed, augment=augment, augment_scale=config.augment_scale,
+                          focus_demos=focus_demos, focus_fraction=config.focus_fraction)
     step, best, history, best_state, elapsed, pretrained = 0, -math.inf, [], None, 0.0, 0
 
     if out.exists():

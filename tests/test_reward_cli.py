@@ -87,3 +87,18 @@ def test_demos_record_fan_flag(tmp_path, capsys):
     assert len(fan.frames) > len(fanless.frames)
     tilt = lambda demo: np.degrees(np.abs(np.arcsin(demo.X_RefI[:, 2, 1])))  # noqa: E731  (Ph: z up)
     assert tilt(fan).max() > 5.9 and tilt(fan).max() > tilt(fanless).max()
+
+
+def test_train_focus_flags_recorded_and_bad_combinations_refused(tmp_path, capsys):
+    folder = _write_demos(tmp_path / "demos", make_demos(3, seed=6) + make_demos(3, seed=7, phantom="other"))
+    ckpt, report = tmp_path / "m.pt", tmp_path / "train.json"
+    small = ["--steps", "4", "--image-size", "16", "16", "--channels", "4", "8", "--latent", "4", "--no-clean"]
+    assert main(["train", "--demos", str(folder), "--out", str(ckpt), *small, "--focus-fraction", "0.5"]) == 2
+    assert "--focus-phantom" in capsys.readouterr().err
+    assert main(["train", "--demos", str(folder), "--out", str(ckpt), *small, "--focus-phantom", "nowhere"]) == 2
+    assert "'nowhere' has no training demonstrations" in capsys.readouterr().err
+    assert not ckpt.exists()
+    assert main(["train", "--demos", str(folder), "--out", str(ckpt), *small, "--focus-phantom", "other",
+                 "--report", str(report)]) == 0
+    train = json.loads(report.read_text())["train"]
+    assert (train["focus_phantom"], train["focus_fraction"]) == ("other", 0.5)  # the default fraction

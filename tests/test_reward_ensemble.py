@@ -56,9 +56,16 @@ def test_ensemble_refuses_members_that_do_not_match(tmp_path):
         make_ensemble([a, load_checkpoint(_member(tmp_path, 1, net=other_net))])
     with pytest.raises(DataError, match="ensemble one method"):
         make_ensemble([a, load_checkpoint(_member(tmp_path, 1, method="ptr"))])
-    nested = make_ensemble([a, load_checkpoint(_member(tmp_path, 2))])
-    with pytest.raises(DataError, match="already an ensemble"):
-        make_ensemble([nested, a])
+
+
+def test_an_ensemble_member_contributes_each_of_its_networks(tmp_path):
+    a, b, c = (load_checkpoint(_member(tmp_path, s)) for s in (0, 1, 2))
+    grown = make_ensemble([make_ensemble([a, b]), c])
+    flat = make_ensemble([a, b, c])
+    assert grown.n_members == 3 and [m["seed"] for m in grown.info["members"]] == [0, 1, 2]
+    assert grown.info["members"] == flat.info["members"]
+    images = np.random.default_rng(0).integers(0, 255, (5, 32, 32), dtype=np.uint8)
+    np.testing.assert_allclose(RewardScorer(grown).score(images), RewardScorer(flat).score(images), rtol=0, atol=1e-7)
 
 
 def test_ensemble_command_writes_a_calibratable_checkpoint_and_refuses_to_overwrite_a_member(tmp_path, capsys):

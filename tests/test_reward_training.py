@@ -87,3 +87,43 @@ def test_mine_extra_images_join_every_mine_batch_and_the_log(demos, tmp_path, mo
     for bad in ({"mine_steps": 0}, {"mine_extra": -1}):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             TrainConfig(method="mi-gpsr", **bad)
+
+
+def test_focus_fraction_draws_that_share_of_every_batch_within_the_focus_phantom(demos):
+    from sonographer.errors import ConfigError, DataError
+    from sonographer.models.datasets import PairSampler, focus_pair_indices, pool_demonstrations
+
+    pooled = pool_demonstrations(demos[:4], frames_per_demo=10)
+    focus = focus_pair_indices(pooled.ranking, [1, 2])
+    assert len(focus) == 20 * 19 // 2  # C(20, 2): the pairs of 2 x 10 pooled frames, no others
+    owner = pooled.ranking.demo_index[pooled.ranking.pairs[focus]]
+    assert np.isin(owner, [1, 2]).all()
+
+    drawn = []
+    sampler = PairSampler(pooled, NET, seed=3, focus_demos=[1, 2], focus_fraction=0.25)
+    sampler.images = lambda idx: torch.as_tensor(idx)  # record which frames were drawn, skip the images
+    for _ in range(50):
+        x1, x2, _ = sampler.batch(16)
+        drawn.append(np.isin(pooled.ranking.demo_index[np.stack([x1, x2], 1)], [1, 2]).all(1))
+    within = np.stack(drawn)
+    assert within[:, :4].all()  # round(0.25 * 16) focus pairs lead every batch
+    assert 0.05 < within[:, 4:].mean() < 0.4  # the rest are uniform: about C(20,2)/C(40,2) = 24 % inside
+
+    uniform = PairSampler(pooled, NET, seed=3)  # no focus: the draws of before (shipped models reproduce)
+    rng = np.random.default_rng(3)
+    uniform.images = lambda idx: torch.as_tensor(idx)
+    x1, _, _ = uniform.batch(16)
+    np.testing.assert_array_equal(x1.numpy(), pooled.ranking.pairs[rng.integers(0, len(pooled.ranking.pairs), 16), 0])
+
+    with pytest.raises(DataError, match="no pair"):
+        PairSampler(pooled, NET, focus_demos=[], focus_fraction=0.5)
+    for bad in ({"focus_phantom": "x"}, {"focus_fraction": 0.5}, {"focus_phantom": "x", "focus_fraction": 1.5}):
+        with pytest.raises(ConfigError, match="focus"):
+            TrainConfig(method="mi-gpsr", **bad)
+
+
+def test_an_unknown_focus_phantom_is_refused_before_training(demos, tmp_path):
+    config = _config("mi-gpsr", steps=4, focus_phantom="kidney_seen", focus_fraction=0.5)
+    with pytest.raises(SonographerError, match="focus phantom 'kidney_seen' has no training demonstrations"):
+        train_reward(demos[:3], [], tmp_path / "m.pt", NET, config, show_progress=False)
+    assert not (tmp_path / "m.pt").exists()

@@ -47,8 +47,9 @@ def register(subparsers) -> None:
     cal.set_defaults(func=run_calibrate)
     ens = sub.add_parser("ensemble", help="combine checkpoints of one method and architecture into a seed ensemble",
                          description="Write one checkpoint whose reward is the mean of the members' raw rewards "
-                                     "(e.g. the same training run with --seed 0, 1, 2). The ensemble has no "
-                                     "calibration: run 'sonographer reward calibrate' on it.")
+                                     "(e.g. the same training run with --seed 0, 1, 2); a member that is an "
+                                     "ensemble contributes each of its networks (grow an ensemble by more seeds). "
+                                     "The ensemble has no calibration: run 'sonographer reward calibrate' on it.")
     ens.add_argument("--models", nargs="+", required=True, metavar="CKPT", help="two or more reward checkpoints")
     ens.add_argument("--out", required=True, help="the ensemble checkpoint to write (not one of --models)")
     ens.add_argument("--report", default=None, help="write the JSON report here")

@@ -48,6 +48,11 @@ def register(subparsers) -> None:
     p.add_argument("--augment-gain", type=float, default=None, metavar="P",
                    help="also change the display gain by -24..+6 dB with probability P (not in the paper; "
                         "covers the unseen phantoms' 48 dB against 66 dB; default 0)")
+    p.add_argument("--focus-phantom", default=None, metavar="NAME",
+                   help="with several phantoms: draw --focus-fraction of every batch's pairs from this "
+                        "phantom's demonstrations alone (e.g. the seen phantom beside randomized ones)")
+    p.add_argument("--focus-fraction", type=float, default=None, metavar="F",
+                   help="fraction of each batch's pairs drawn within --focus-phantom (default 0.5 when it is given)")
     p.add_argument("--no-clean", action="store_true", help="skip the final-pose cleaning")
     p.add_argument("--significance", type=float, default=0.05, help="cleaning significance level (default 0.05)")
     p.add_argument("--seed", type=int, default=0)
@@ -110,6 +115,13 @@ def run_train(args) -> int:
     for name in ("steps", "pretrain_steps", "batch_pairs", "lr", "mine_extra", "mine_steps"):
         if getattr(args, name) is not None:
             train_kwargs[name] = getattr(args, name)
+    if args.focus_phantom is not None:
+        train_kwargs["focus_phantom"] = args.focus_phantom
+        train_kwargs["focus_fraction"] = 0.5 if args.focus_fraction is None else args.focus_fraction
+    elif args.focus_fraction is not None:
+        from sonographer.errors import ConfigError
+
+        raise ConfigError("--focus-fraction needs --focus-phantom NAME (the phantom to draw those pairs from)")
     config = TrainConfig(**train_kwargs)
 
     demos = load_demonstrations(args.demos)
