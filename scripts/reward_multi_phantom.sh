@@ -4,8 +4,9 @@
 # Per anatomy: the seen phantom's 10 demonstrations (as for the shipped single-phantom checkpoints) plus
 # 8 station demonstrations on each of six randomized phantoms <anatomy>_random_<k>
 # (sonographer.imaging.random_phantoms); cleaning per phantom, 6 clean demonstrations drawn per phantom
-# (5 train + 1 validation), 6000 steps, otherwise the shipped flags.  MI-GPSR with seeds 0, 1, 2 and
-# their mean-reward ensemble (calibrated on the training demonstrations) is the result; GPSR and PTR
+# (5 train + 1 validation), 6000 steps, otherwise the shipped flags.  MI-GPSR with seeds 0 to 4 and
+# their mean-reward ensemble (calibrated on the training demonstrations) is the result (seeds 0-2 in the
+# seventh session, 3 and 4 added in the eighth: docs/reward.md); GPSR and PTR
 # (seed 0) are trained on the same data for the comparison table.  Every model is evaluated on the seen
 # phantom's test demonstrations and on the unseen phantom's (48 dB).
 #
@@ -16,7 +17,7 @@
 #        (defaults runs/demos_station runs/demos_fan runs/demos_rand runs/rand); SEEN_DEMOS must hold
 #        the <anatomy>_seen, _seen_test and _unseen sets of scripts/reward_record_station.sh, FAN_DEMOS the
 #        fanned kidney_seen set of scripts/make_default_checkpoint.sh.  Sets already recorded are kept.
-# Cost on the 2-core machine: recording about 2 minutes per set, MI-GPSR about 15 minutes per model with
+# Cost on the 2-core machine: recording about 2 minutes per set, MI-GPSR about 8-15 minutes per model with
 # two trainings side by side.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -69,6 +70,11 @@ for a in vessel heart kidney; do
   sonographer reward ensemble --models "$OUT/r7_mi-gpsr_$a.pt" "$OUT/r7s1_mi-gpsr_$a.pt" "$OUT/r7s2_mi-gpsr_$a.pt" \
     --out "$OUT/ens_mi-gpsr_$a.pt"
   evaluate_calibrated "$OUT/ens_mi-gpsr_$a"
+  train r7s3 mi-gpsr 3
+  train r7s4 mi-gpsr 4
+  sonographer reward ensemble --models "$OUT/ens_mi-gpsr_$a.pt" "$OUT/r7s3_mi-gpsr_$a.pt" "$OUT/r7s4_mi-gpsr_$a.pt" \
+    --out "$OUT/ens5_mi-gpsr_$a.pt"
+  evaluate_calibrated "$OUT/ens5_mi-gpsr_$a"   # the shipped models/checkpoints/mi_gpsr_<anatomy>_multi.pt
   train r7 gpsr 0
   train r7 ptr 0
 done
