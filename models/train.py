@@ -286,13 +286,13 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
     torch.manual_seed(config.seed)
     learner = _Learner(config.method, network, config, device)
     mode = "temporal" if config.method == "ptr" else "spatial"
-    pooled = pool_demonstrations(train_demos, config.frames_per_demo, mode)
-    distance: GlobalDistance = pooled.ranking.distance
-    augment = AugmentConfig(gain_p=config.augment_gain_p) if config.augment else None
     focus_demos = [k for k, d in enumerate(train_demos) if d.phantom == config.focus_phantom]
     if config.focus_phantom and not focus_demos:
         raise DataError(f"focus phantom {config.focus_phantom!r} has no training demonstrations; phantoms: "
                         f"{', '.join(sorted({d.phantom for d in train_demos}))}")
+    pooled = pool_demonstrations(train_demos, config.frames_per_demo, mode)
+    distance: GlobalDistance = pooled.ranking.distance
+    augment = AugmentConfig(gain_p=config.augment_gain_p) if config.augment else None
     sampler = PairSampler(pooled, network, seed=config.seed, augment=augment, augment_scale=config.augment_scale,
                           focus_demos=focus_demos, focus_fraction=config.focus_fraction)
     step, best, history, best_state, elapsed, pretrained = 0, -math.inf, [], None, 0.0, 0
