@@ -102,3 +102,18 @@ def test_train_focus_flags_recorded_and_bad_combinations_refused(tmp_path, capsy
                  "--report", str(report)]) == 0
     train = json.loads(report.read_text())["train"]
     assert (train["focus_phantom"], train["focus_fraction"]) == ("other", 0.5)  # the default fraction
+
+
+def test_demos_record_refuses_to_overwrite_an_earlier_recording(tmp_path, capsys):
+    out = tmp_path / "demos"
+    base = ["demos", "record", "--phantom", "vessel_seen", "--count", "1", "--kinematic", "--rows", "32",
+            "--cols", "32", "--out", str(out)]
+    assert main(base + ["--seed", "1"]) == 0
+    first = (out / "vessel_seen_00.igs.mha").read_bytes()
+    capsys.readouterr()
+    assert main(base + ["--seed", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "already holds vessel_seen_00.igs.mha, demos.json" in err and "--overwrite" in err
+    assert (out / "vessel_seen_00.igs.mha").read_bytes() == first  # the earlier recording is intact
+    assert main(base + ["--seed", "2", "--overwrite"]) == 0
+    assert (out / "vessel_seen_00.igs.mha").read_bytes() != first

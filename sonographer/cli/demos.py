@@ -39,6 +39,8 @@ def register(subparsers) -> None:
                      help="fan the probe: range of the expert's two fanning tilts about the probe's long axis, "
                           "degrees, e.g. 6 14 (default 0 0: no fan, the expert of the shipped checkpoints)")
     rec.add_argument("--scenario", default="default", help="station mode: scenario name or YAML (default: default)")
+    rec.add_argument("--overwrite", action="store_true",
+                     help="replace the files of an earlier recording in --out (refused without it)")
     rec.add_argument("--report", default=None, help="write the JSON report here")
     rec.set_defaults(func=run_record)
     clean = sub.add_parser("clean", help="test demonstrations' final poses (paper eqs. 11-12, leave-one-out)",
@@ -72,7 +74,7 @@ def run_record(args) -> int:
     config = RecordConfig(phantom=args.phantom, count=args.count, seed=args.seed, off_target=tuple(args.off_target),
                           preset=args.preset, gain_db=args.gain_db, rows=args.rows, cols=args.cols, mode=args.mode,
                           scenario=args.scenario, expert=expert)
-    paths = record_demonstrations(config, args.out)
+    paths = record_demonstrations(config, args.out, overwrite=args.overwrite)
     for path in paths:
         print(path)
     if args.report:

@@ -95,11 +95,13 @@ def record_kinematic(config: RecordConfig, plan: ExpertPlan, simulator) -> tuple
 
 
 def record_demonstrations(config: RecordConfig, out_dir: str | Path, show_progress: bool = True,
-                          station_recorder: Callable | None = None) -> list[Path]:
+                          station_recorder: Callable | None = None, overwrite: bool = False) -> list[Path]:
     """Records ``config.count`` demonstrations into ``out_dir``; returns the written files.
 
     ``station_recorder(config, plan, index) -> (frames, X_WI, forces, timestamps)`` records one plan in
-    the station (default: :func:`sonographer.demos.station_recording.record_in_station`).
+    the station (default: :func:`sonographer.demos.station_recording.record_in_station`).  Files of an
+    earlier recording that this one would write (``<phantom>_<k>.igs.mha``, ``demos.json``) are refused
+    before anything is recorded unless ``overwrite``.
     """
     from tqdm import tqdm
 
@@ -113,6 +115,12 @@ def record_demonstrations(config: RecordConfig, out_dir: str | Path, show_progre
         raise SonographerError(f"--out {out_dir} is a file; give a folder")
     out_dir.mkdir(parents=True, exist_ok=True)
     phantom = get_phantom(config.phantom)
+    targets = [out_dir / f"{phantom.name}_{k:02d}.igs.mha" for k in range(config.count)] + [out_dir / "demos.json"]
+    existing = [p.name for p in targets if p.exists()]
+    if existing and not overwrite:
+        shown = ", ".join(existing[:3]) + (f" and {len(existing) - 3} more" if len(existing) > 3 else "")
+        raise SonographerError(f"--out {out_dir} already holds {shown} from an earlier recording; choose another "
+                               "--out, or pass --overwrite to replace them")
     preset = get_preset(_preset_for(config, phantom), config.gain_db)
     geometry = preset.geometry(config.rows, config.cols)
     X_PhT = phantom.target_pose_Ph()
@@ -140,7 +148,7 @@ def record_demonstrations(config: RecordConfig, out_dir: str | Path, show_progre
                     "final_offset_to_target": dict(zip(("dx_m", "dy_m", "rx_rad", "ry_rad", "rz_rad"),
                                                        plan.waypoints[-1].tolist()))}
         seq = TrackedSequence.from_probe_poses(frames, poses, geometry, timestamps, forces, metadata=metadata)
-        path = out_dir / f"{phantom.name}_{k:02d}.igs.mha"
+        path = targets[k]
         write_sequence(seq, path)
         written.append(path)
         listing.append({"file": path.name, "frames": len(seq), "off_target": bool(plan.off_target),
