@@ -39,8 +39,11 @@ def evaluate_demonstrations(score: Callable[[np.ndarray], np.ndarray], demos: Se
 
     Returns:
         ``{"demonstrations": [{name, phantom, frames, spearman, last_frame_reward, reward, reference,
-        frame_index, t_s}], "per_phantom": {phantom: {spearman, last_frame_reward, count}},
-        "spearman": mean, "last_frame_reward": mean}``.
+        frame_index, t_s}], "per_phantom": {phantom: {spearman, spearman_sem, last_frame_reward,
+        last_frame_reward_sem, min_last_frame_reward, count}}, "spearman": mean, "spearman_sem",
+        "last_frame_reward": mean, "last_frame_reward_sem"}``; ``*_sem`` is the standard error of the mean
+        over demonstrations (sample standard deviation / sqrt(n); NaN for fewer than two), the precision
+        that a mean over a few demonstrations has.
     """
     diffs = [state_differences(d.X_RefI) for d in demos]
     if distance is None:
@@ -60,17 +63,27 @@ def evaluate_demonstrations(score: Callable[[np.ndarray], np.ndarray], demos: Se
     for phantom in sorted({r["phantom"] for r in results}):
         rows = [r for r in results if r["phantom"] == phantom]
         per_phantom[phantom] = {
-            "spearman": float(np.nanmean([r["spearman"] for r in rows])),
-            "last_frame_reward": float(np.mean([r["last_frame_reward"] for r in rows])),
+            **_summary(rows),
             "min_last_frame_reward": float(np.min([r["last_frame_reward"] for r in rows])),
             "count": len(rows),
         }
-    return {
-        "demonstrations": results,
-        "per_phantom": per_phantom,
-        "spearman": float(np.nanmean([r["spearman"] for r in results])) if results else float("nan"),
-        "last_frame_reward": float(np.mean([r["last_frame_reward"] for r in results])) if results else float("nan"),
-    }
+    return {"demonstrations": results, "per_phantom": per_phantom, **_summary(results)}
+
+
+def mean_and_sem(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and standard error of the mean of the finite values (NaN where there are none / fewer than two)."""
+    v = np.asarray([x for x in values if np.isfinite(x)], float)
+    mean = float(v.mean()) if len(v) else float("nan")
+    sem = float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) >= 2 else float("nan")
+    return mean, sem
+
+
+def _summary(rows: Sequence[dict]) -> dict:
+    """Mean and standard error of the Spearman and last-frame figures of some demonstrations' rows."""
+    out = {}
+    for key in ("spearman", "last_frame_reward"):
+        out[key], out[f"{key}_sem"] = mean_and_sem([r[key] for r in rows])
+    return out
 
 
 def plot_reward_curves(evaluation: dict, path, title: str = "") -> None:

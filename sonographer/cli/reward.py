@@ -102,7 +102,9 @@ def run_evaluate(args) -> int:
     evaluation = evaluate_demonstrations(scorer.score, demos, distance, args.frames or None)
     report = {"model": str(args.model), "method": scorer.method, "demos": [str(d) for d in args.demos],
               "calibrated": scorer.calibration is not None,
-              "spearman": evaluation["spearman"], "last_frame_reward": evaluation["last_frame_reward"],
+              "spearman": evaluation["spearman"], "spearman_sem": evaluation["spearman_sem"],
+              "last_frame_reward": evaluation["last_frame_reward"],
+              "last_frame_reward_sem": evaluation["last_frame_reward_sem"],
               "per_phantom": evaluation["per_phantom"], "demonstrations": evaluation["demonstrations"]}
     if scorer.calibration is not None:
         raw = evaluate_demonstrations(scorer.raw_score, demos, distance, args.frames or None)
@@ -114,7 +116,9 @@ def run_evaluate(args) -> int:
     for r in evaluation["demonstrations"]:
         print(f"{r['name']:28s} {r['phantom']:16s} {r['spearman']:9.3f} {r['last_frame_reward']:11.3f}")
     for phantom, row in evaluation["per_phantom"].items():
-        print(f"{'mean':28s} {phantom:16s} {row['spearman']:9.3f} {row['last_frame_reward']:11.3f}")
+        print(f"{'mean':28s} {phantom:16s} {row['spearman']:9.3f} {row['last_frame_reward']:11.3f}"
+              f"   (standard errors {row['spearman_sem']:.3f}, {row['last_frame_reward_sem']:.3f};"
+              f" {row['count']} demonstrations)")
     if args.plot:
         plot_reward_curves(evaluation, args.plot, title=f"{scorer.method}: {args.model}")
     if args.report:
