@@ -39,8 +39,17 @@ def to_jsonable(value: Any) -> Any:
     return value
 
 
+def give_default_file_mode(tmp: str | os.PathLike) -> None:
+    """Sets a temporary file (``tempfile.mkstemp`` makes it 0600) to the mode ``open`` would have given it:
+    0666 less the process's umask, so that an atomically written output is as readable as any other."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Writes ``data`` to ``path`` atomically, creating parent folders; returns the path."""
+    """Writes ``data`` to ``path`` atomically, creating parent folders; returns the path.  The file gets the
+    usual mode (0666 less the umask), not the temporary file's 0600."""
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -50,6 +59,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        give_default_file_mode(tmp)
         os.replace(tmp, path)
     except OSError as error:  # e.g. ``path`` is a folder, or the disk is full
         Path(tmp).unlink(missing_ok=True)

@@ -91,3 +91,21 @@ def test_bench_imaging_report_keys(tmp_path):
         assert isinstance(r[key], float) and r[key] > 0
     assert abs(r["speckle_snr"] - 1.913) < 0.1
     assert set(r["speckle_by_preset"]) == {"vascular", "exvivo"}
+
+
+def test_atomically_written_outputs_get_the_usual_file_mode(tmp_path):
+    """mkstemp's temporary file is 0600; the finished output gets 0666 less the umask, like any file."""
+    import os
+    import stat
+
+    from sonographer.reporting import write_json_report
+
+    old = os.umask(0o022)
+    try:
+        path = write_json_report(tmp_path / "r.json", {"a": 1})
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644
+        os.umask(0o077)
+        path = write_json_report(tmp_path / "private.json", {"a": 1})
+        assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    finally:
+        os.umask(old)

@@ -96,6 +96,7 @@ def write_video(frames, path: Path, fps: float) -> Path:
     import numpy as np
 
     from sonographer.errors import SonographerError
+    from sonographer.reporting import give_default_file_mode
 
     frames = np.asarray(frames)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -109,6 +110,7 @@ def write_video(frames, path: Path, fps: float) -> Path:
         for frame in frames:
             writer.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
         writer.release()
+        give_default_file_mode(tmp)
         os.replace(tmp, path)
     finally:
         Path(tmp).unlink(missing_ok=True)
