@@ -35,8 +35,9 @@ DEFAULT_CHECKPOINTS = {"vessel": "mi_gpsr_vessel.pt", "heart": "mi_gpsr_heart.pt
 
 MULTI_PHANTOM_CHECKPOINTS = {"vessel": "mi_gpsr_vessel_multi.pt", "heart": "mi_gpsr_heart_multi.pt",
                              "kidney": "mi_gpsr_kidney_multi.pt"}
-"""MI-GPSR trained on the seen phantom and six randomized phantoms of each anatomy, a three-seed ensemble
-(``scripts/reward_multi_phantom.sh``; docs/reward.md, "Seventh session"): better on unseen phantoms."""
+"""MI-GPSR trained on the seen phantom and six randomized phantoms of each anatomy with the display-gain
+augmentation, a five-seed ensemble (``scripts/reward_multi_phantom.sh``; docs/reward.md, "Seventh" to
+"Ninth session"): better on unseen phantoms."""
 
 
 def default_checkpoint(anatomy: str = "vessel", multi_phantom: bool = False) -> Path:

@@ -9,12 +9,17 @@
 # seventh session, 3 and 4 added in the eighth: docs/reward.md); GPSR and PTR
 # (seed 0) are trained on the same data for the comparison table.  Every model is evaluated on the seen
 # phantom's test demonstrations and on the unseen phantom's (48 dB).
+# Ninth session: the same five seeds with the display-gain augmentation (--augment-gain 0.5), ensembled
+# and calibrated as g50ens5; it and ens5 are evaluated on validation sets that no model trains on (3
+# demonstrations on the seen phantom, 3 on each of two new randomized phantoms at 48 dB, in $VAL), and
+# the one with the higher mean of (Spearman + calibrated last frame) over them is shipped as
+# models/checkpoints/mi_gpsr_<anatomy>_multi.pt: g50ens5 for all three anatomies (docs/reward.md).
 #
 # kidney_random_2 is not used: the station's safety stop latched in its first demonstration (the
 # expert's path ran over the block's edge), so the kidney uses random phantoms 0, 1, 3, 4, 5, 6.
 #
-# Usage: scripts/reward_multi_phantom.sh [SEEN_DEMOS] [FAN_DEMOS] [RANDOM_DEMOS] [OUT]
-#        (defaults runs/demos_station runs/demos_fan runs/demos_rand runs/rand); SEEN_DEMOS must hold
+# Usage: scripts/reward_multi_phantom.sh [SEEN_DEMOS] [FAN_DEMOS] [RANDOM_DEMOS] [OUT] [VAL]
+#        (defaults runs/demos_station runs/demos_fan runs/demos_rand runs/rand runs/demos_val); SEEN_DEMOS must hold
 #        the <anatomy>_seen, _seen_test and _unseen sets of scripts/reward_record_station.sh, FAN_DEMOS the
 #        fanned kidney_seen set of scripts/make_default_checkpoint.sh.  Sets already recorded are kept.
 # Cost on the 2-core machine: recording about 2 minutes per set, MI-GPSR about 8-15 minutes per model with
@@ -26,6 +31,7 @@ SEEN=${1:-runs/demos_station}
 FAN=${2:-runs/demos_fan}
 RAND=${3:-runs/demos_rand}
 OUT=${4:-runs/rand}
+VAL=${5:-runs/demos_val}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 FLAGS=(--select 6 --validation 1 --steps 6000 --image-size 64 64 --channels 8 16 32 32 --pool-rows
        --normalization standardize)
@@ -39,10 +45,26 @@ record() {  # anatomy k seed [extra flags]
   fi
 }
 
-train() {  # tag method seed (uses the loop's $a and dirs)
-  local name="$OUT/$1_$2_$a"
-  sonographer train --method "$2" --demos "${dirs[@]}" --out "$name.pt" "${FLAGS[@]}" --seed "$3" \
-    --report "$name.train.json"
+record_validation() {  # anatomy index: the ninth session's validation sets (never trained on)
+  local a=$1 i=$2 K
+  [ -d "$VAL/${a}_seen_val" ] || sonographer demos record --phantom "${a}_seen" --count 3 --seed $((600 + i)) \
+    --rows 128 --cols 128 --station --out "$VAL/${a}_seen_val"
+  for K in 40 41; do
+    [ -d "$VAL/${a}_random_${K}_48db" ] || sonographer demos record --phantom "${a}_random_$K" --count 3 \
+      --seed $((600 + 10 * i + K)) --gain-db 48 --rows 128 --cols 128 --station --out "$VAL/${a}_random_${K}_48db"
+  done
+}
+validate() {  # checkpoint stem: evaluate on the validation sets
+  local v
+  for v in seen_val random_40_48db random_41_48db; do
+    sonographer reward evaluate --model "$1.cal.pt" --demos "$VAL/${a}_$v" --report "$1.val.$v.json"
+  done
+}
+
+train() {  # tag method seed [extra train flags] (uses the loop's $a and dirs)
+  local name="$OUT/$1_$2_$a" method=$2 seed=$3; shift 3
+  sonographer train --method "$method" --demos "${dirs[@]}" --out "$name.pt" "${FLAGS[@]}" --seed "$seed" \
+    --report "$name.train.json" "$@"
   evaluate_calibrated "$name"
 }
 evaluate_calibrated() {  # checkpoint stem: calibrate on the training demonstrations, evaluate both splits
@@ -55,9 +77,9 @@ evaluate_calibrated() {  # checkpoint stem: calibrate on the training demonstrat
 
 for a in vessel heart kidney; do
   case $a in
-    vessel) ks="0 1 2 3 4 5"; base=300; seen="$SEEN/vessel_seen"; extra=() ;;
-    heart)  ks="0 1 2 3 4 5"; base=310; seen="$SEEN/heart_seen"; extra=() ;;
-    kidney) ks="0 1 3 4 5 6"; base=320; seen="$FAN/kidney_seen"; extra=(--fan-deg 6 14) ;;
+    vessel) ks="0 1 2 3 4 5"; base=300; seen="$SEEN/vessel_seen"; extra=(); i=0 ;;
+    heart)  ks="0 1 2 3 4 5"; base=310; seen="$SEEN/heart_seen"; extra=(); i=1 ;;
+    kidney) ks="0 1 3 4 5 6"; base=320; seen="$FAN/kidney_seen"; extra=(--fan-deg 6 14); i=2 ;;
   esac
   dirs=("$seen")
   for k in $ks; do
@@ -74,7 +96,13 @@ for a in vessel heart kidney; do
   train r7s4 mi-gpsr 4
   sonographer reward ensemble --models "$OUT/ens_mi-gpsr_$a.pt" "$OUT/r7s3_mi-gpsr_$a.pt" "$OUT/r7s4_mi-gpsr_$a.pt" \
     --out "$OUT/ens5_mi-gpsr_$a.pt"
-  evaluate_calibrated "$OUT/ens5_mi-gpsr_$a"   # the shipped models/checkpoints/mi_gpsr_<anatomy>_multi.pt
+  evaluate_calibrated "$OUT/ens5_mi-gpsr_$a"   # shipped in the eighth session
+  record_validation "$a" "$i"
+  validate "$OUT/ens5_mi-gpsr_$a"
+  for s in 0 1 2 3 4; do train "g50s$s" mi-gpsr "$s" --augment-gain 0.5; done
+  sonographer reward ensemble --models "$OUT"/g50s{0,1,2,3,4}_mi-gpsr_"$a".pt --out "$OUT/g50ens5_mi-gpsr_$a.pt"
+  evaluate_calibrated "$OUT/g50ens5_mi-gpsr_$a"   # the shipped models/checkpoints/mi_gpsr_<anatomy>_multi.pt
+  validate "$OUT/g50ens5_mi-gpsr_$a"
   train r7 gpsr 0
   train r7 ptr 0
 done
