@@ -1,0 +1,88 @@
+"""Where does a low last-frame reward come from: the expert's final pose, or the station's images?
+
+For every demonstration of a folder recorded by ``sonographer demos record`` (its ``demos.json`` holds the
+recording's settings), the expert's plan is made again from the same seed (plans are deterministic), and
+three images are scored with a reward checkpoint:
+
+- ``station_last``: the recorded last frame (in the station: the robot's pose and contact);
+- ``kinematic_end``: the B-mode simulator's image at the plan's final pose, without the robot
+  (``lowered_to_contact`` as ``--kinematic`` recordings);
+- ``kinematic_standard``: the simulator's image at the phantom's standard pose.
+
+If ``kinematic_end`` is high and ``station_last`` low, the shortfall comes from how the station's images
+differ from the simulator's at the same planned pose; if ``kinematic_end`` is already low, from the
+expert's final scatter.  Usage::
+
+    python scripts/reward_end_frames.py --model models/checkpoints/mi_gpsr_kidney_multi.pt \
+        --demos runs/demos_station/kidney_unseen [--report PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", required=True, help="reward checkpoint")
+    parser.add_argument("--demos", required=True, help="a folder written by sonographer demos record")
+    parser.add_argument("--report", help="JSON report path")
+    args = parser.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)
+    from sonographer.demos.expert import ExpertConfig, plan_demonstration
+    from sonographer.demos.recording import demo_seed, lowered_to_contact
+    from sonographer.errors import SonographerError
+    from sonographer.imaging.bmode import BModeSimulator
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.imaging.presets import default_preset_name, get_preset
+    from sonographer.models.datasets import load_demonstrations
+    from sonographer.models.scoring import RewardScorer
+    from sonographer.reporting import write_json_report
+
+    try:
+        listing = Path(args.demos) / "demos.json"
+        if not listing.is_file():
+            raise SonographerError(f"{listing} not found: --demos must be a folder written by sonographer demos record")
+        config = json.loads(listing.read_text())["config"]
+        scorer = RewardScorer.from_checkpoint(args.model)
+        demos = {d.name: d for d in load_demonstrations([args.demos])}
+        phantom = get_phantom(config["phantom"])
+        preset = get_preset(config["preset"] or default_preset_name(phantom.kind), config["gain_db"])
+        simulator = BModeSimulator(phantom, preset, geometry=preset.geometry(config["rows"], config["cols"]), seed=0)
+        expert = ExpertConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config["expert"].items()})
+        X_PhT = phantom.target_pose_Ph()
+        force_N = float(expert.contact_force_N)
+        standard = simulator.image(lowered_to_contact(X_PhT, config["press_depth_m"]), force_N)
+        rows = []
+        for k in range(config["count"]):
+            name = f"{phantom.name}_{k:02d}"
+            if name not in demos:
+                raise SonographerError(f"{args.demos} lists {config['count']} demonstrations but {name} is missing")
+            plan = plan_demonstration(X_PhT, phantom.target_kind, demo_seed(config["seed"], k), expert,
+                                      off_target=k in config["off_target"], pivot_depth_m=phantom.target_depth_m())
+            end = simulator.image(lowered_to_contact(plan.X_PhI[-1], config["press_depth_m"]),
+                                  float(plan.contact_force_N[-1]))
+            r = scorer.score(np.stack([demos[name].frames[-1], end, standard]))
+            rows.append({"name": name, "station_last": float(r[0]), "kinematic_end": float(r[1]),
+                         "kinematic_standard": float(r[2])})
+    except SonographerError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(f"{'demonstration':24s} {'station last':>12s} {'kinematic end':>14s} {'kinematic standard':>19s}")
+    for row in rows:
+        print(f"{row['name']:24s} {row['station_last']:12.3f} {row['kinematic_end']:14.3f} {row['kinematic_standard']:19.3f}")
+    if args.report:
+        write_json_report(args.report, {"model": args.model, "demos": args.demos, "demonstrations": rows})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,43 @@
+"""scripts/reward_end_frames.py: re-planned end poses scored beside the recorded last frames."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from sonographer.demos.expert import ExpertConfig
+from sonographer.demos.recording import RecordConfig, record_demonstrations
+from sonographer.models.scoring import default_checkpoint
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "reward_end_frames.py"
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("reward_end_frames", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose(tmp_path, capsys):
+    """In a kinematic recording the last frame is the simulator's image at the plan's end pose, so the two
+    scores must agree: a wrong seed, expert or pose would make them differ."""
+    config = RecordConfig("kidney_seen", count=2, seed=7, off_target=(1,), rows=128, cols=128, mode="kinematic",
+                          expert=ExpertConfig(rate_hz=5.0, hold_s=0.4))
+    record_demonstrations(config, tmp_path / "demos", show_progress=False)
+    report = tmp_path / "end.json"
+    assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path / "demos"),
+                               "--report", str(report)]) == 0
+    rows = json.loads(report.read_text())["demonstrations"]
+    assert [r["name"] for r in rows] == ["kidney_seen_00", "kidney_seen_01"]
+    for r in rows:
+        assert r["station_last"] == pytest.approx(r["kinematic_end"], abs=1e-6)
+    assert rows[0]["kinematic_standard"] == rows[1]["kinematic_standard"]
+    assert rows[1]["kinematic_end"] < rows[0]["kinematic_end"]  # the planted off-target end scores lower
+    assert "kidney_seen_01" in capsys.readouterr().out
+
+
+def test_a_folder_without_demos_json_is_a_one_line_error(tmp_path, capsys):
+    assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path)]) == 2
+    assert "demos.json not found" in capsys.readouterr().err
