@@ -76,6 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     except SonographerError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except (KeyError, TypeError, ValueError) as error:  # a demos.json from another tool or version
+        print(f"error: {listing} is not a recording listing of sonographer demos record ({error!r})", file=sys.stderr)
+        return 2
     print(f"{'demonstration':24s} {'station last':>12s} {'kinematic end':>14s} {'kinematic standard':>19s}")
     for row in rows:
         print(f"{row['name']:24s} {row['station_last']:12.3f} {row['kinematic_end']:14.3f} {row['kinematic_standard']:19.3f}")

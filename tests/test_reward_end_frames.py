@@ -41,3 +41,9 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
 def test_a_folder_without_demos_json_is_a_one_line_error(tmp_path, capsys):
     assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path)]) == 2
     assert "demos.json not found" in capsys.readouterr().err
+
+
+def test_a_demos_json_of_another_kind_is_a_one_line_error(tmp_path, capsys):
+    (tmp_path / "demos.json").write_text('{"something": "else"}')
+    assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path)]) == 2
+    assert "is not a recording listing" in capsys.readouterr().err
