@@ -11,7 +11,10 @@ three images are scored with a reward checkpoint:
 
 If ``kinematic_end`` is high and ``station_last`` low, the shortfall comes from how the station's images
 differ from the simulator's at the same planned pose; if ``kinematic_end`` is already low, from the
-expert's final scatter.  Usage::
+expert's final scatter.  For station recordings (poses in W) the recorded last pose is also compared with
+the planned one (``station_vs_plan_mm``: the offset in the planned image frame I, x along the probe, z
+along the beam; ``station_vs_plan_deg``: the angle between them), i.e. how far the robot ended from the
+plan.  Usage::
 
     python scripts/reward_end_frames.py --model models/checkpoints/mi_gpsr_kidney_multi.pt \
         --demos runs/demos_station/kidney_unseen [--report PATH]
@@ -27,6 +30,15 @@ from pathlib import Path
 import numpy as np
 
 
+def pose_offset(X_PhI_planned: np.ndarray, X_WPh: np.ndarray, X_WI_recorded: np.ndarray) -> tuple[list[float], float]:
+    """The recorded pose relative to the planned one: the offset (mm, in the planned image frame I) and the
+    angle between them (deg).  ``X_PhI_planned``: planned image pose in Ph; ``X_WPh``: phantom in W;
+    ``X_WI_recorded``: recorded image pose in W (all (4, 4), metres)."""
+    X_IplanIrec = np.linalg.inv(X_PhI_planned) @ np.linalg.inv(X_WPh) @ X_WI_recorded
+    cos = (np.trace(X_IplanIrec[:3, :3]) - 1.0) / 2.0
+    return (X_IplanIrec[:3, 3] * 1e3).tolist(), float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", required=True, help="reward checkpoint")
@@ -38,7 +50,9 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     from sonographer.demos.expert import ExpertConfig, plan_demonstration
-    from sonographer.demos.recording import demo_seed, lowered_to_contact
+    from sonographer.demos.recording import RecordConfig, demo_seed, lowered_to_contact
+    from sonographer.demos.station_recording import station_scenario
+    from sonographer.diagrams.station import phantom_pose_in_world
     from sonographer.errors import SonographerError
     from sonographer.imaging.bmode import BModeSimulator
     from sonographer.imaging.phantoms import get_phantom
@@ -61,6 +75,11 @@ def main(argv: list[str] | None = None) -> int:
         X_PhT = phantom.target_pose_Ph()
         force_N = float(expert.contact_force_N)
         standard = simulator.image(lowered_to_contact(X_PhT, config["press_depth_m"]), force_N)
+        X_WPh = None
+        if config["mode"] == "station":
+            recording = RecordConfig(config["phantom"], count=config["count"], seed=config["seed"],
+                                     rows=config["rows"], cols=config["cols"], scenario=config["scenario"])
+            X_WPh = phantom_pose_in_world(station_scenario(recording))
         rows = []
         for k in range(config["count"]):
             name = f"{phantom.name}_{k:02d}"
@@ -68,20 +87,29 @@ def main(argv: list[str] | None = None) -> int:
                 raise SonographerError(f"{args.demos} lists {config['count']} demonstrations but {name} is missing")
             plan = plan_demonstration(X_PhT, phantom.target_kind, demo_seed(config["seed"], k), expert,
                                       off_target=k in config["off_target"], pivot_depth_m=phantom.target_depth_m())
-            end = simulator.image(lowered_to_contact(plan.X_PhI[-1], config["press_depth_m"]),
-                                  float(plan.contact_force_N[-1]))
+            X_PhI_end = lowered_to_contact(plan.X_PhI[-1], config["press_depth_m"])
+            end = simulator.image(X_PhI_end, float(plan.contact_force_N[-1]))
             r = scorer.score(np.stack([demos[name].frames[-1], end, standard]))
-            rows.append({"name": name, "station_last": float(r[0]), "kinematic_end": float(r[1]),
-                         "kinematic_standard": float(r[2])})
+            row = {"name": name, "station_last": float(r[0]), "kinematic_end": float(r[1]),
+                   "kinematic_standard": float(r[2])}
+            if X_WPh is not None:
+                row["station_vs_plan_mm"], row["station_vs_plan_deg"] = pose_offset(X_PhI_end, X_WPh,
+                                                                                    demos[name].X_RefI[-1])
+            rows.append(row)
     except SonographerError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except (KeyError, TypeError, ValueError) as error:  # a demos.json from another tool or version
         print(f"error: {listing} is not a recording listing of sonographer demos record ({error!r})", file=sys.stderr)
         return 2
-    print(f"{'demonstration':24s} {'station last':>12s} {'kinematic end':>14s} {'kinematic standard':>19s}")
+    print(f"{'demonstration':24s} {'station last':>12s} {'kinematic end':>14s} {'kinematic standard':>19s}"
+          "   last pose - planned (x, y, z mm; deg)")
     for row in rows:
-        print(f"{row['name']:24s} {row['station_last']:12.3f} {row['kinematic_end']:14.3f} {row['kinematic_standard']:19.3f}")
+        pose = ""
+        if "station_vs_plan_mm" in row:
+            pose = "   " + ", ".join(f"{v:+.2f}" for v in row["station_vs_plan_mm"]) + f"; {row['station_vs_plan_deg']:.2f}"
+        print(f"{row['name']:24s} {row['station_last']:12.3f} {row['kinematic_end']:14.3f} "
+              f"{row['kinematic_standard']:19.3f}{pose}")
     if args.report:
         write_json_report(args.report, {"model": args.model, "demos": args.demos, "demonstrations": rows})
     return 0

@@ -4,6 +4,7 @@ import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sonographer.demos.expert import ExpertConfig
@@ -36,6 +37,19 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
     assert rows[0]["kinematic_standard"] == rows[1]["kinematic_standard"]
     assert rows[1]["kinematic_end"] < rows[0]["kinematic_end"]  # the planted off-target end scores lower
     assert "kidney_seen_01" in capsys.readouterr().out
+    assert "station_vs_plan_mm" not in rows[0]  # kinematic poses are the plan's own
+
+
+def test_pose_offset_hand_computed():
+    """A recorded pose 1 mm along the planned beam axis and turned 2 deg about it, phantom moved in W."""
+    from sonographer.geometry import make_transform, rot_x, rot_z
+
+    X_PhI = make_transform(rot_x(0.3), [0.01, -0.02, -0.001])
+    X_WPh = make_transform(rot_z(0.7), [0.5, 0.1, 0.2])
+    X_IplanIrec = make_transform(rot_z(np.deg2rad(2.0)), [0.0, 0.0, 0.001])
+    offset_mm, angle_deg = load_script().pose_offset(X_PhI, X_WPh, X_WPh @ X_PhI @ X_IplanIrec)
+    np.testing.assert_allclose(offset_mm, [0.0, 0.0, 1.0], atol=1e-9)
+    assert angle_deg == pytest.approx(2.0)
 
 
 def test_a_folder_without_demos_json_is_a_one_line_error(tmp_path, capsys):
