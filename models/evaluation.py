@@ -86,6 +86,48 @@ def _summary(rows: Sequence[dict]) -> dict:
     return out
 
 
+def paired_differences(first: dict, second: dict) -> dict:
+    """Second model minus first, demonstration by demonstration, from two :func:`evaluate_demonstrations`
+    results on the same demonstrations (matched by name).
+
+    Returns:
+        ``{"demonstrations": [{name, phantom, spearman: [first, second, difference], last_frame_reward:
+        [...]}], "overall": S, "per_phantom": {phantom: S}}`` with ``S = {key: {mean_difference, sem,
+        second_higher, count}}`` for key ``spearman`` and ``last_frame_reward``: the mean of the paired
+        differences, its standard error, and on how many demonstrations the second model scores higher.
+        Pairing removes what the demonstrations have in common, so a difference far smaller than either
+        model's own standard error can still be clear.
+
+    Raises:
+        SonographerError: the two results are not on the same demonstrations.
+    """
+    from sonographer.errors import SonographerError
+
+    a = {r["name"]: r for r in first["demonstrations"]}
+    b = {r["name"]: r for r in second["demonstrations"]}
+    if set(a) != set(b) or len(a) != len(first["demonstrations"]):
+        raise SonographerError("the two evaluations are not on the same demonstrations (names differ or repeat)")
+    rows = []
+    for name in a:
+        row = {"name": name, "phantom": a[name]["phantom"]}
+        for key in ("spearman", "last_frame_reward"):
+            row[key] = [a[name][key], b[name][key], b[name][key] - a[name][key]]
+        rows.append(row)
+
+    def summary(subset: list[dict]) -> dict:
+        out = {}
+        for key in ("spearman", "last_frame_reward"):
+            d = [r[key][2] for r in subset]
+            mean, sem = mean_and_sem(d)
+            out[key] = {"mean_difference": mean, "sem": sem, "second_higher": int(sum(x > 0 for x in d)),
+                        "count": int(sum(np.isfinite(x) for x in d))}
+        return out
+
+    phantoms = sorted({r["phantom"] for r in rows})
+    return {"demonstrations": rows, "overall": summary(rows),
+            "per_phantom": {p: summary([r for r in rows if r["phantom"] == p]) for p in phantoms}}
+
+
 def plot_reward_curves(evaluation: dict, path, title: str = "") -> None:
     """A figure like the paper's Fig. 10: per demonstration the reward (blue) and 1 - D (orange) over time."""
     import matplotlib

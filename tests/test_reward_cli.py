@@ -61,6 +61,18 @@ def test_clean_train_evaluate_round_trip(tmp_path, capsys):
     tilt = json.loads(cal_report.read_text())["tilt_prior"]
     assert tilt["demonstrations"] == train["train_demonstrations"] and tilt["rx_std_deg"] > 0
     assert main(["reward", "calibrate", "--model", str(ckpt), "--demos", str(folder), "--out", str(ckpt)]) == 2
+    # Paired comparison: the first model's figures are evaluate's, the differences second minus first.
+    cmp_report = tmp_path / "cmp.json"
+    assert main(["reward", "compare", "--models", str(ckpt), str(cal), "--demos", str(folder),
+                 "--report", str(cmp_report)]) == 0
+    paired = json.loads(cmp_report.read_text())
+    by_name = {r["name"]: r for r in ev["demonstrations"]}
+    assert len(paired["demonstrations"]) == 9 and paired["overall"]["spearman"]["count"] == 9
+    for r in paired["demonstrations"]:
+        assert r["spearman"][0] == by_name[r["name"]]["spearman"]
+        assert r["last_frame_reward"][2] == r["last_frame_reward"][1] - r["last_frame_reward"][0]
+    assert main(["reward", "compare", "--models", str(ckpt), str(ckpt), "--demos", str(folder)]) == 2
+    assert "same checkpoint twice" in capsys.readouterr().err
     # Bad inputs: one line, exit code 2.
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")

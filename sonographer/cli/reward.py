@@ -1,10 +1,11 @@
-"""``sonographer reward evaluate | calibrate | ensemble`` and the benchmarks ``sonographer bench mine`` /
+"""``sonographer reward evaluate | compare | calibrate | ensemble`` and the benchmarks ``sonographer bench mine`` /
 ``sonographer bench reward``.
 
 Examples::
 
     sonographer reward evaluate --model models/checkpoints/mi_gpsr_vessel.pt --demos runs/demos/vessel_unseen \\
         --report eval.json --plot eval.png
+    sonographer reward compare --models old.pt new.pt --demos runs/demos_station/vessel_unseen
     sonographer reward ensemble --models s0.pt s1.pt s2.pt --out ens.pt
     sonographer reward calibrate --model ens.pt --demos runs/demos_station/heart_seen --out ens.cal.pt
     sonographer bench mine --report bench_mine.json
@@ -25,14 +26,16 @@ def register(subparsers) -> None:
                         description="Score every demonstration's frames and compare with the reference 1 - D "
                                     "(D: generalized global distance to the demonstration's end pose).")
     ev.add_argument("--model", required=True, help="reward checkpoint (.pt)")
-    ev.add_argument("--demos", nargs="+", required=True, metavar="DIR", help="demonstration folders or files")
-    ev.add_argument("--frames", type=int, default=100,
-                    help="evenly spread frames per demonstration to score (0: all; default 100)")
-    ev.add_argument("--own-distance", action="store_true",
-                    help="normalize D on the evaluated demonstrations instead of the checkpoint's training set")
-    ev.add_argument("--report", default=None, help="write the JSON report here")
+    _add_scoring_options(ev)
     ev.add_argument("--plot", default=None, help="write a Fig. 10-like figure here (.png/.pdf/.svg)")
     ev.set_defaults(func=run_evaluate)
+    cmp = sub.add_parser("compare", help="paired differences of two reward checkpoints on the same demonstrations",
+                         description="Evaluate two checkpoints as 'evaluate' does and report, demonstration by "
+                                     "demonstration, the second's Spearman and last-frame reward minus the "
+                                     "first's, with the mean difference and its standard error per phantom.")
+    cmp.add_argument("--models", nargs=2, required=True, metavar=("FIRST", "SECOND"), help="two reward checkpoints")
+    _add_scoring_options(cmp)
+    cmp.set_defaults(func=run_compare)
     cal = sub.add_parser("calibrate", help="fit the monotonic reward calibration on the training demonstrations",
                          description="Map the network's raw reward so that the training demonstrations' frames "
                                      "nearest their end poses score 1 and the farthest 0 (clipped); rankings do "
@@ -54,6 +57,16 @@ def register(subparsers) -> None:
     ens.add_argument("--out", required=True, help="the ensemble checkpoint to write (not one of --models)")
     ens.add_argument("--report", default=None, help="write the JSON report here")
     ens.set_defaults(func=run_ensemble)
+
+
+def _add_scoring_options(parser) -> None:
+    """The options that ``evaluate`` and ``compare`` share: --demos, --frames, --own-distance, --report."""
+    parser.add_argument("--demos", nargs="+", required=True, metavar="DIR", help="demonstration folders or files")
+    parser.add_argument("--frames", type=int, default=100,
+                        help="evenly spread frames per demonstration to score (0: all; default 100)")
+    parser.add_argument("--own-distance", action="store_true",
+                        help="normalize D on the evaluated demonstrations instead of the checkpoint's training set")
+    parser.add_argument("--report", default=None, help="write the JSON report here")
 
 
 def register_bench(bench_subparsers) -> None:
@@ -86,20 +99,14 @@ def run_evaluate(args) -> int:
     _threads()
     from sonographer.models.datasets import load_demonstrations
     from sonographer.models.evaluation import evaluate_demonstrations, plot_reward_curves
-    from sonographer.models.ranking import GlobalDistance
-    from sonographer.models.scoring import RewardScorer
     from sonographer.reporting import check_output_path, write_json_report
 
     inputs = [args.model, *args.demos]
     for out in (args.report, args.plot):
         if out:
             check_output_path(out, inputs)
-    scorer = RewardScorer.from_checkpoint(args.model)
     demos = load_demonstrations(args.demos)
-    distance = None
-    if not args.own_distance and scorer.checkpoint.distance:
-        distance = GlobalDistance.from_dict(scorer.checkpoint.distance)
-    evaluation = evaluate_demonstrations(scorer.score, demos, distance, args.frames or None)
+    scorer, distance, evaluation = _evaluate_model(args.model, demos, args.own_distance, args.frames)
     report = {"model": str(args.model), "method": scorer.method, "demos": [str(d) for d in args.demos],
               "calibrated": scorer.calibration is not None,
               "spearman": evaluation["spearman"], "spearman_sem": evaluation["spearman_sem"],
@@ -123,6 +130,50 @@ def run_evaluate(args) -> int:
         plot_reward_curves(evaluation, args.plot, title=f"{scorer.method}: {args.model}")
     if args.report:
         write_json_report(args.report, report)
+    return 0
+
+
+def _evaluate_model(model, demos, own_distance: bool, frames: int):
+    """(scorer, distance, evaluation) of one checkpoint on loaded demonstrations, D normalized as in its
+    training unless ``own_distance``."""
+    from sonographer.models.evaluation import evaluate_demonstrations
+    from sonographer.models.ranking import GlobalDistance
+    from sonographer.models.scoring import RewardScorer
+
+    scorer = RewardScorer.from_checkpoint(model)
+    distance = None
+    if not own_distance and scorer.checkpoint.distance:
+        distance = GlobalDistance.from_dict(scorer.checkpoint.distance)
+    return scorer, distance, evaluate_demonstrations(scorer.score, demos, distance, frames or None)
+
+
+def run_compare(args) -> int:
+    _threads()
+    from sonographer.errors import SonographerError
+    from sonographer.models.datasets import load_demonstrations
+    from sonographer.models.evaluation import paired_differences
+    from sonographer.reporting import check_output_path, write_json_report
+
+    first, second = args.models
+    if args.report:
+        check_output_path(args.report, [first, second, *args.demos])
+    if first == second:
+        raise SonographerError("--models names the same checkpoint twice; compare two different ones")
+    demos = load_demonstrations(args.demos)
+    evaluations = [_evaluate_model(m, demos, args.own_distance, args.frames)[2] for m in (first, second)]
+    paired = paired_differences(*evaluations)
+    print(f"second ({second}) minus first ({first}), per demonstration:")
+    print(f"{'demonstration':28s} {'phantom':16s} {'Spearman':>9s} {'last frame':>11s}")
+    for r in paired["demonstrations"]:
+        print(f"{r['name']:28s} {r['phantom']:16s} {r['spearman'][2]:+9.3f} {r['last_frame_reward'][2]:+11.3f}")
+    for phantom, row in [*paired["per_phantom"].items(), ("all", paired["overall"])]:
+        s, l = row["spearman"], row["last_frame_reward"]
+        print(f"{'mean +- standard error':28s} {phantom:16s} {s['mean_difference']:+.3f} +- {s['sem']:.3f}, "
+              f"last frame {l['mean_difference']:+.3f} +- {l['sem']:.3f} (second higher on {s['second_higher']} "
+              f"and {l['second_higher']} of {s['count']})")
+    if args.report:
+        write_json_report(args.report, {"models": [str(first), str(second)], "demos": [str(d) for d in args.demos],
+                                        "difference": "second minus first", **paired})
     return 0
 
 
