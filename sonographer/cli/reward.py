@@ -123,9 +123,9 @@ def run_evaluate(args) -> int:
     for r in evaluation["demonstrations"]:
         print(f"{r['name']:28s} {r['phantom']:16s} {r['spearman']:9.3f} {r['last_frame_reward']:11.3f}")
     for phantom, row in evaluation["per_phantom"].items():
-        print(f"{'mean':28s} {phantom:16s} {row['spearman']:9.3f} {row['last_frame_reward']:11.3f}"
-              f"   (standard errors {row['spearman_sem']:.3f}, {row['last_frame_reward_sem']:.3f};"
-              f" {row['count']} demonstrations)")
+        spread = (f"standard errors {row['spearman_sem']:.3f}, {row['last_frame_reward_sem']:.3f}; "
+                  f"{row['count']} demonstrations" if row["count"] >= 2 else "1 demonstration: no standard error")
+        print(f"{'mean':28s} {phantom:16s} {row['spearman']:9.3f} {row['last_frame_reward']:11.3f}   ({spread})")
     if args.plot:
         plot_reward_curves(evaluation, args.plot, title=f"{scorer.method}: {args.model}")
     if args.report:
