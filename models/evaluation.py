@@ -105,7 +105,7 @@ def paired_differences(first: dict, second: dict) -> dict:
 
     a = {r["name"]: r for r in first["demonstrations"]}
     b = {r["name"]: r for r in second["demonstrations"]}
-    if set(a) != set(b) or len(a) != len(first["demonstrations"]):
+    if set(a) != set(b) or len(a) != len(first["demonstrations"]) or len(b) != len(second["demonstrations"]):
         raise SonographerError("the two evaluations are not on the same demonstrations (names differ or repeat)")
     rows = []
     for name in a:

@@ -51,8 +51,6 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     from sonographer.demos.expert import ExpertConfig, plan_demonstration
     from sonographer.demos.recording import RecordConfig, demo_seed, lowered_to_contact
-    from sonographer.demos.station_recording import station_scenario
-    from sonographer.diagrams.station import phantom_pose_in_world
     from sonographer.errors import SonographerError
     from sonographer.imaging.bmode import BModeSimulator
     from sonographer.imaging.phantoms import get_phantom
@@ -76,7 +74,10 @@ def main(argv: list[str] | None = None) -> int:
         force_N = float(expert.contact_force_N)
         standard = simulator.image(lowered_to_contact(X_PhT, config["press_depth_m"]), force_N)
         X_WPh = None
-        if config["mode"] == "station":
+        if config["mode"] == "station":  # Drake only here: a kinematic recording's poses are in Ph already
+            from sonographer.demos.station_recording import station_scenario
+            from sonographer.diagrams.station import phantom_pose_in_world
+
             recording = RecordConfig(config["phantom"], count=config["count"], seed=config["seed"],
                                      rows=config["rows"], cols=config["cols"], scenario=config["scenario"])
             X_WPh = phantom_pose_in_world(station_scenario(recording))

@@ -50,3 +50,6 @@ def test_paired_differences_hand_computed():
     assert last["mean_difference"] == pytest.approx(0.25 / 3) and last["second_higher"] == 1
     with pytest.raises(SonographerError, match="not on the same demonstrations"):
         paired_differences(first, _evaluation([("a0", "a", 0.8, 0.9)]))
+    with pytest.raises(SonographerError, match="not on the same demonstrations"):  # a name twice in the second
+        paired_differences(first, _evaluation([*[(r["name"], r["phantom"], 0.5, 0.5) for r in
+                                                 first["demonstrations"]], ("a0", "a", 0.1, 0.1)]))
