@@ -166,7 +166,8 @@ def make_ensemble(members: list[Checkpoint]) -> Checkpoint:
     The members must be finished models of one method, architecture and image size (DataError
     otherwise).  A member that is itself an ensemble contributes each of its networks, so that an
     ensemble can be grown by more seeds (``[ens_of_3, s3, s4]`` is the ensemble of five).  The ensemble
-    keeps the first member's training config and distance, records every member's path, training demonstrations and validation figure in ``info["members"]``, takes the union
+    keeps the first member's training config and distance, records every member's path, training
+    demonstrations and validation figure in ``info["members"]``, takes the union
     of their training demonstrations (what ``sonographer reward calibrate`` fits on), and has no
     calibration and no tilt prior: the members' calibrations do not apply to the mean; calibrate the ensemble
     itself (which also fits the tilt prior on the union of training demonstrations)."""

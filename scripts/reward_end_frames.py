@@ -49,12 +49,12 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from sonographer.demos.expert import ExpertConfig, plan_demonstration
-    from sonographer.demos.recording import RecordConfig, demo_seed, lowered_to_contact
+    from sonographer.demos.recording import (RecordConfig, lowered_to_contact, plan_recorded_demonstration,
+                                             preset_name_for)
     from sonographer.errors import SonographerError
     from sonographer.imaging.bmode import BModeSimulator
     from sonographer.imaging.phantoms import get_phantom
-    from sonographer.imaging.presets import default_preset_name, get_preset
+    from sonographer.imaging.presets import get_preset
     from sonographer.models.datasets import load_demonstrations
     from sonographer.models.scoring import RewardScorer
     from sonographer.reporting import write_json_report
@@ -63,32 +63,27 @@ def main(argv: list[str] | None = None) -> int:
         listing = Path(args.demos) / "demos.json"
         if not listing.is_file():
             raise SonographerError(f"{listing} not found: --demos must be a folder written by sonographer demos record")
-        config = json.loads(listing.read_text())["config"]
+        config = RecordConfig.from_listing(json.loads(listing.read_text())["config"])
         scorer = RewardScorer.from_checkpoint(args.model)
         demos = {d.name: d for d in load_demonstrations([args.demos])}
-        phantom = get_phantom(config["phantom"])
-        preset = get_preset(config["preset"] or default_preset_name(phantom.kind), config["gain_db"])
-        simulator = BModeSimulator(phantom, preset, geometry=preset.geometry(config["rows"], config["cols"]), seed=0)
-        expert = ExpertConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config["expert"].items()})
-        X_PhT = phantom.target_pose_Ph()
-        force_N = float(expert.contact_force_N)
-        standard = simulator.image(lowered_to_contact(X_PhT, config["press_depth_m"]), force_N)
+        phantom = get_phantom(config.phantom)
+        preset = get_preset(preset_name_for(config, phantom), config.gain_db)
+        simulator = BModeSimulator(phantom, preset, geometry=preset.geometry(config.rows, config.cols), seed=0)
+        standard = simulator.image(lowered_to_contact(phantom.target_pose_Ph(), config.press_depth_m),
+                                   float(config.expert.contact_force_N))
         X_WPh = None
-        if config["mode"] == "station":  # Drake only here: a kinematic recording's poses are in Ph already
+        if config.mode == "station":  # Drake only here: a kinematic recording's poses are in Ph already
             from sonographer.demos.station_recording import station_scenario
             from sonographer.diagrams.station import phantom_pose_in_world
 
-            recording = RecordConfig(config["phantom"], count=config["count"], seed=config["seed"],
-                                     rows=config["rows"], cols=config["cols"], scenario=config["scenario"])
-            X_WPh = phantom_pose_in_world(station_scenario(recording))
+            X_WPh = phantom_pose_in_world(station_scenario(config))
         rows = []
-        for k in range(config["count"]):
+        for k in range(config.count):
             name = f"{phantom.name}_{k:02d}"
             if name not in demos:
-                raise SonographerError(f"{args.demos} lists {config['count']} demonstrations but {name} is missing")
-            plan = plan_demonstration(X_PhT, phantom.target_kind, demo_seed(config["seed"], k), expert,
-                                      off_target=k in config["off_target"], pivot_depth_m=phantom.target_depth_m())
-            X_PhI_end = lowered_to_contact(plan.X_PhI[-1], config["press_depth_m"])
+                raise SonographerError(f"{args.demos} lists {config.count} demonstrations but {name} is missing")
+            plan = plan_recorded_demonstration(config, phantom, k)
+            X_PhI_end = lowered_to_contact(plan.X_PhI[-1], config.press_depth_m)
             end = simulator.image(X_PhI_end, float(plan.contact_force_N[-1]))
             r = scorer.score(np.stack([demos[name].frames[-1], end, standard]))
             row = {"name": name, "station_last": float(r[0]), "kinematic_end": float(r[1]),

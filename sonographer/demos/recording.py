@@ -65,6 +65,21 @@ class RecordConfig:
         if self.count <= 0:
             raise SonographerError(f"--count must be positive, got {self.count}")
 
+    @classmethod
+    def from_listing(cls, config: dict) -> "RecordConfig":
+        """The config stored as ``demos.json``'s ``"config"`` by :func:`record_demonstrations` (JSON lists back to
+        tuples).  Raises KeyError / TypeError on a dict of another shape."""
+        expert = ExpertConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config["expert"].items()})
+        return cls(**{**config, "off_target": tuple(config["off_target"]), "expert": expert})
+
+
+def plan_recorded_demonstration(config: RecordConfig, phantom, index: int) -> ExpertPlan:
+    """The expert's plan of demonstration ``index`` of the recording ``config`` on ``phantom`` (deterministic:
+    the same plan whenever the recording is made or re-planned)."""
+    return plan_demonstration(phantom.target_pose_Ph(), phantom.target_kind, demo_seed(config.seed, index),
+                              config.expert, off_target=index in config.off_target,
+                              pivot_depth_m=phantom.target_depth_m())
+
 
 def demo_seed(seed: int, index: int) -> int:
     """The seed of demonstration ``index`` of a recording with base seed ``seed``."""
@@ -81,7 +96,8 @@ def lowered_to_contact(X_PhI: np.ndarray, press_depth_m: float) -> np.ndarray:
     return X
 
 
-def _preset_for(config: RecordConfig, phantom) -> str:
+def preset_name_for(config: RecordConfig, phantom) -> str:
+    """The B-mode preset a recording uses: ``config.preset``, or the phantom kind's default."""
     from sonographer.imaging.presets import default_preset_name
 
     return config.preset or default_preset_name(phantom.kind)
@@ -121,9 +137,8 @@ def record_demonstrations(config: RecordConfig, out_dir: str | Path, show_progre
         shown = ", ".join(existing[:3]) + (f" and {len(existing) - 3} more" if len(existing) > 3 else "")
         raise SonographerError(f"--out {out_dir} already holds {shown} from an earlier recording; choose another "
                                "--out, or pass --overwrite to replace them")
-    preset = get_preset(_preset_for(config, phantom), config.gain_db)
+    preset = get_preset(preset_name_for(config, phantom), config.gain_db)
     geometry = preset.geometry(config.rows, config.cols)
-    X_PhT = phantom.target_pose_Ph()
     simulator = BModeSimulator(phantom, preset, geometry=geometry, seed=0) if config.mode == "kinematic" else None
     if config.mode == "station" and station_recorder is None:
         from sonographer.demos.station_recording import record_in_station
@@ -133,8 +148,7 @@ def record_demonstrations(config: RecordConfig, out_dir: str | Path, show_progre
     listing = []
     for k in tqdm(range(config.count), desc=f"record {config.phantom}", disable=not show_progress, unit="demo"):
         seed = demo_seed(config.seed, k)
-        plan = plan_demonstration(X_PhT, phantom.target_kind, seed, config.expert, off_target=k in config.off_target,
-                                  pivot_depth_m=phantom.target_depth_m())
+        plan = plan_recorded_demonstration(config, phantom, k)
         if config.mode == "kinematic":
             frames, poses, forces = record_kinematic(config, plan, simulator)
             timestamps = plan.timestamps_s
