@@ -2,22 +2,30 @@
 
 For every demonstration of a folder recorded by ``sonographer demos record`` (its ``demos.json`` holds the
 recording's settings), the expert's plan is made again from the same seed (plans are deterministic), and
-three images are scored with a reward checkpoint:
+these images are scored with a reward checkpoint:
 
 - ``station_last``: the recorded last frame (in the station: the robot's pose and contact);
 - ``kinematic_end``: the B-mode simulator's image at the plan's final pose, without the robot
   (``lowered_to_contact`` as ``--kinematic`` recordings);
-- ``kinematic_standard``: the simulator's image at the phantom's standard pose.
+- ``kinematic_standard``: the simulator's image at the phantom's standard pose;
+- ``at_recorded``: the simulator's image at the recorded last pose and force (for a kinematic
+  recording this is the recorded frame itself; for a station recording, the station's pose without the
+  station);
+- ``along_beam``: the simulator's images at the recorded last pose moved along its beam axis z_I by each of
+  ``--along-beam-mm`` (positive: pressed deeper), scored (``offsets_mm``, ``rewards``).
 
 If ``kinematic_end`` is high and ``station_last`` low, the shortfall comes from how the station's images
 differ from the simulator's at the same planned pose; if ``kinematic_end`` is already low, from the
-expert's final scatter.  For station recordings (poses in W) the recorded last pose is also compared with
-the planned one (``station_vs_plan_mm``: the offset in the planned image frame I, x along the probe, z
-along the beam; ``station_vs_plan_deg``: the angle between them), i.e. how far the robot ended from the
-plan.  Usage::
+expert's final scatter.  ``at_recorded`` tells the two station causes apart: if it scores as
+``station_last``, the robot's small offset from the plan is what moved the score; if it scores as
+``kinematic_end``, the station's image differs from the simulator's at the very same pose.  ``along_beam``
+shows how much the score depends on how deep the probe sits.  For station recordings (poses in W) the
+recorded last pose is also compared with the planned one (``station_vs_plan_mm``: the offset in the
+planned image frame I, x along the probe, z along the beam; ``station_vs_plan_deg``: the angle between
+them), i.e. how far the robot ended from the plan.  Usage::
 
     python scripts/reward_end_frames.py --model models/checkpoints/mi_gpsr_kidney_multi.pt \
-        --demos runs/demos_station/kidney_unseen [--report PATH]
+        --demos runs/demos_station/kidney_unseen [--along-beam-mm -0.5 0.5 1] [--report PATH]
 """
 
 from __future__ import annotations
@@ -39,10 +47,20 @@ def pose_offset(X_PhI_planned: np.ndarray, X_WPh: np.ndarray, X_WI_recorded: np.
     return (X_IplanIrec[:3, 3] * 1e3).tolist(), float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
 
 
+def moved_along_beam(X_PhI: np.ndarray, offset_m: float) -> np.ndarray:
+    """``X_PhI`` (4, 4) translated by ``offset_m`` along its own beam axis z_I (positive: deeper)."""
+    X = np.array(X_PhI, dtype=float, copy=True)
+    X[:3, 3] += X[:3, 2] * float(offset_m)
+    return X
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", required=True, help="reward checkpoint")
     parser.add_argument("--demos", required=True, help="a folder written by sonographer demos record")
+    parser.add_argument("--along-beam-mm", type=float, nargs="+", default=[-0.5, 0.5, 1.0],
+                        metavar="MM", help="offsets along the beam of the recorded last pose to score, mm "
+                        "(positive: deeper; default -0.5 0.5 1)")
     parser.add_argument("--report", help="JSON report path")
     args = parser.parse_args(argv)
 
@@ -88,9 +106,18 @@ def main(argv: list[str] | None = None) -> int:
             r = scorer.score(np.stack([demos[name].frames[-1], end, standard]))
             row = {"name": name, "station_last": float(r[0]), "kinematic_end": float(r[1]),
                    "kinematic_standard": float(r[2])}
+            X_PhI_recorded = demos[name].X_RefI[-1]
             if X_WPh is not None:
                 row["station_vs_plan_mm"], row["station_vs_plan_deg"] = pose_offset(X_PhI_end, X_WPh,
-                                                                                    demos[name].X_RefI[-1])
+                                                                                    X_PhI_recorded)
+                X_PhI_recorded = np.linalg.inv(X_WPh) @ X_PhI_recorded
+            forces = demos[name].contact_force_N
+            force = float(forces[-1] if forces is not None else plan.contact_force_N[-1])
+            offsets_mm = [0.0, *args.along_beam_mm]
+            r = scorer.score(np.stack([simulator.image(moved_along_beam(X_PhI_recorded, mm * 1e-3), force)
+                                       for mm in offsets_mm]))
+            row["at_recorded"] = float(r[0])
+            row["along_beam"] = {"offsets_mm": list(args.along_beam_mm), "rewards": [float(v) for v in r[1:]]}
             rows.append(row)
     except SonographerError as error:
         print(f"error: {error}", file=sys.stderr)
@@ -99,13 +126,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {listing} is not a recording listing of sonographer demos record ({error!r})", file=sys.stderr)
         return 2
     print(f"{'demonstration':24s} {'station last':>12s} {'kinematic end':>14s} {'kinematic standard':>19s}"
+          f" {'at recorded':>12s}   along the beam ({', '.join(f'{v:+g}' for v in args.along_beam_mm)} mm)"
           "   last pose - planned (x, y, z mm; deg)")
     for row in rows:
         pose = ""
         if "station_vs_plan_mm" in row:
             pose = "   " + ", ".join(f"{v:+.2f}" for v in row["station_vs_plan_mm"]) + f"; {row['station_vs_plan_deg']:.2f}"
+        along = " ".join(f"{v:.3f}" for v in row["along_beam"]["rewards"])
         print(f"{row['name']:24s} {row['station_last']:12.3f} {row['kinematic_end']:14.3f} "
-              f"{row['kinematic_standard']:19.3f}{pose}")
+              f"{row['kinematic_standard']:19.3f} {row['at_recorded']:12.3f}   {along}{pose}")
     if args.report:
         write_json_report(args.report, {"model": args.model, "demos": args.demos, "demonstrations": rows})
     return 0

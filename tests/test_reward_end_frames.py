@@ -29,11 +29,17 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
     record_demonstrations(config, tmp_path / "demos", show_progress=False)
     report = tmp_path / "end.json"
     assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path / "demos"),
-                               "--report", str(report)]) == 0
+                               "--along-beam-mm", "-2", "0", "--report", str(report)]) == 0
     rows = json.loads(report.read_text())["demonstrations"]
     assert [r["name"] for r in rows] == ["kidney_seen_00", "kidney_seen_01"]
     for r in rows:
         assert r["station_last"] == pytest.approx(r["kinematic_end"], abs=1e-6)
+        assert r["at_recorded"] == pytest.approx(r["station_last"], abs=1e-6)  # the recorded pose re-rendered
+        assert r["along_beam"]["offsets_mm"] == [-2.0, 0.0]
+        assert r["along_beam"]["rewards"][1] == pytest.approx(r["at_recorded"], abs=1e-6)
+    # 2 mm up, the face is lifted 1 mm off the surface (recorded 1 mm pressed): no contact, a dark image,
+    # which scores below the on-target end frame
+    assert rows[0]["along_beam"]["rewards"][0] < rows[0]["at_recorded"] - 0.3
     assert rows[0]["kinematic_standard"] == rows[1]["kinematic_standard"]
     assert rows[1]["kinematic_end"] < rows[0]["kinematic_end"]  # the planted off-target end scores lower
     assert "kidney_seen_01" in capsys.readouterr().out
@@ -50,6 +56,16 @@ def test_pose_offset_hand_computed():
     offset_mm, angle_deg = load_script().pose_offset(X_PhI, X_WPh, X_WPh @ X_PhI @ X_IplanIrec)
     np.testing.assert_allclose(offset_mm, [0.0, 0.0, 1.0], atol=1e-9)
     assert angle_deg == pytest.approx(2.0)
+
+
+def test_moved_along_beam_translates_along_the_pose_own_z_axis():
+    from sonographer.geometry import make_transform, rot_x
+
+    X = make_transform(rot_x(np.pi / 2), [0.01, 0.02, 0.03])  # z_I along -y_Ph
+    moved = load_script().moved_along_beam(X, 0.002)
+    np.testing.assert_allclose(moved[:3, 3], [0.01, 0.018, 0.03], atol=1e-12)
+    np.testing.assert_array_equal(moved[:3, :3], X[:3, :3])
+    assert X[1, 3] == 0.02  # the input is not modified
 
 
 def test_a_folder_without_demos_json_is_a_one_line_error(tmp_path, capsys):
