@@ -19,6 +19,10 @@ code)::
     ensemble_states: optional (format version 2), the weights of further members of a seed ensemble
                     (``sonographer reward ensemble``): same method and architecture; the reward is the
                     mean of the members' rewards (``model_state`` is the first member).
+    member_shift_rows: optional (format version 3), one whole number of rows per member: member k scores the
+                    image shifted up by ``member_shift_rows[k]`` rows (``sonographer reward ensemble
+                    --shift-rows``), a test-time average over small depth shifts at the plain ensemble's cost
+                    (:func:`shift_rows`).
 
 :func:`load_checkpoint` turns every problem into a one-line :class:`~sonographer.errors.DataError`: a
 missing, truncated or corrupt file, a file that is not a reward checkpoint, a newer format, or weights that
@@ -41,7 +45,8 @@ from sonographer.models.networks import METHODS, NetworkConfig, build_model
 from sonographer.reporting import atomic_write_bytes
 
 FORMAT = "sonographer-reward-checkpoint"
-FORMAT_VERSION = 2          # version 2 added ``ensemble_states``; single models are still written as 1
+FORMAT_VERSION = 3          # 2 added ``ensemble_states``, 3 ``member_shift_rows``; files need only the version they use
+MAX_SHIFT_FRACTION = 0.125  # a member's shift is at most this fraction of the image rows
 
 
 @dataclass
@@ -61,6 +66,7 @@ class Checkpoint:
     path: Path | None = None
     ensemble_states: list[dict[str, torch.Tensor]] = field(default_factory=list)
     tilt_prior: dict | None = None
+    member_shift_rows: list[int] | None = None
 
     @property
     def n_members(self) -> int:
@@ -101,7 +107,7 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: Checkpoint) -> Path:
     """Writes ``checkpoint`` atomically (temporary file + rename); returns the path."""
     payload = {
         "format": FORMAT,
-        "format_version": FORMAT_VERSION if checkpoint.ensemble_states else 1,
+        "format_version": 3 if checkpoint.member_shift_rows else 2 if checkpoint.ensemble_states else 1,
         "sonographer_version": __version__,
         "method": checkpoint.method,
         "network": checkpoint.network.to_dict(),
@@ -120,6 +126,9 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: Checkpoint) -> Path:
     if checkpoint.ensemble_states:
         payload["ensemble_states"] = [{k: v.detach().cpu() for k, v in state.items()}
                                       for state in checkpoint.ensemble_states]
+    if checkpoint.member_shift_rows:
+        check_member_shifts(checkpoint.member_shift_rows, checkpoint.n_members, checkpoint.image_shape)
+        payload["member_shift_rows"] = [int(v) for v in checkpoint.member_shift_rows]
     buffer = io.BytesIO()
     torch.save(payload, buffer)
     return atomic_write_bytes(path, buffer.getvalue())
@@ -154,13 +163,45 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
                             training_state=payload.get("training_state"), calibration=payload.get("calibration"),
                             sonographer_version=str(payload.get("sonographer_version", "")), path=path,
                             ensemble_states=list(payload.get("ensemble_states", [])),
-                            tilt_prior=payload.get("tilt_prior"))
+                            tilt_prior=payload.get("tilt_prior"), member_shift_rows=payload.get("member_shift_rows"))
+    if checkpoint.member_shift_rows is not None:
+        try:
+            check_member_shifts(checkpoint.member_shift_rows, checkpoint.n_members, image_shape)
+        except DataError as error:
+            raise DataError(f"checkpoint {path}: {error}") from None
+        checkpoint.member_shift_rows = [int(v) for v in checkpoint.member_shift_rows]
     # Check the weights against the architecture now, so that a mismatch fails at load time.
     checkpoint.build_models()
     return checkpoint
 
 
-def make_ensemble(members: list[Checkpoint]) -> Checkpoint:
+def check_member_shifts(shifts, n_members: int, image_shape: tuple[int, int]) -> None:
+    """DataError unless ``shifts`` holds one whole number per member, each at most
+    :data:`MAX_SHIFT_FRACTION` of the image rows in magnitude."""
+    if not isinstance(shifts, (list, tuple)) or not all(isinstance(v, int) and not isinstance(v, bool)
+                                                        for v in shifts):
+        raise DataError(f"member shifts must be a list of whole numbers of rows, got {shifts!r}")
+    if len(shifts) != n_members:
+        raise DataError(f"{len(shifts)} row shifts for {n_members} ensemble networks: give one per network")
+    limit = int(MAX_SHIFT_FRACTION * image_shape[0])
+    if any(abs(v) > limit for v in shifts):
+        raise DataError(f"row shifts {list(shifts)} exceed +-{limit} rows ({MAX_SHIFT_FRACTION:g} of the "
+                        f"{image_shape[0]}-row images)")
+
+
+def shift_rows(images, rows: int):
+    """uint8 images (N, H, W) with their content moved up by ``rows`` (down when negative): rows leaving
+    the image are dropped and the edge row is repeated into the rows that open up (no new dark band)."""
+    import numpy as np
+
+    if rows == 0:
+        return images
+    if rows > 0:
+        return np.concatenate([images[:, rows:], np.repeat(images[:, -1:], rows, axis=1)], axis=1)
+    return np.concatenate([np.repeat(images[:, :1], -rows, axis=1), images[:, :rows]], axis=1)
+
+
+def make_ensemble(members: list[Checkpoint], member_shift_rows: list[int] | None = None) -> Checkpoint:
     """One checkpoint whose reward is the mean of ``members``' rewards (a seed ensemble).
 
     The members must be finished models of one method, architecture and image size (DataError
@@ -170,9 +211,12 @@ def make_ensemble(members: list[Checkpoint]) -> Checkpoint:
     demonstrations and validation figure in ``info["members"]``, takes the union
     of their training demonstrations (what ``sonographer reward calibrate`` fits on), and has no
     calibration and no tilt prior: the members' calibrations do not apply to the mean; calibrate the ensemble
-    itself (which also fits the tilt prior on the union of training demonstrations)."""
-    if len(members) < 2:
-        raise DataError(f"an ensemble needs at least two checkpoints, got {len(members)}")
+    itself (which also fits the tilt prior on the union of training demonstrations).
+
+    ``member_shift_rows`` (one whole number per network) makes network k score images shifted up by that
+    many rows (:func:`shift_rows`); an ensemble checkpoint given alone is re-made with these shifts."""
+    if sum(m.n_members for m in members) < 2:
+        raise DataError(f"an ensemble needs at least two networks, got {sum(m.n_members for m in members)}")
     first = members[0]
     for m in members:
         where = f"checkpoint {m.path}"
@@ -184,6 +228,9 @@ def make_ensemble(members: list[Checkpoint]) -> Checkpoint:
             raise DataError(f"{where} has another architecture or image size than {first.path} "
                             f"({m.network.to_dict()}, {list(m.image_shape)} vs {first.network.to_dict()}, "
                             f"{list(first.image_shape)})")
+        if m.member_shift_rows and member_shift_rows is None:
+            raise DataError(f"{where} scores with row shifts {m.member_shift_rows}, which do not carry over to a "
+                            "new ensemble: give the new ensemble's shifts (--shift-rows)")
     train_demos = sorted({name for m in members for name in m.info.get("train_demonstrations", [])})
     records, states = [], []
     for m in members:
@@ -195,9 +242,13 @@ def make_ensemble(members: list[Checkpoint]) -> Checkpoint:
              "best_validation_spearman": m.info.get("best_validation_spearman"),
              "seed": m.train.get("seed")}]
     info = {"ensemble": True, "train_demonstrations": train_demos, "members": records}
+    if member_shift_rows is not None:
+        check_member_shifts(list(member_shift_rows), len(states), tuple(first.image_shape))
+        info["member_shift_rows"] = [int(v) for v in member_shift_rows]
     return Checkpoint(method=first.method, network=first.network, image_shape=tuple(first.image_shape),
                       model_state=states[0], train=dict(first.train), distance=first.distance,
-                      info=info, ensemble_states=states[1:])
+                      info=info, ensemble_states=states[1:],
+                      member_shift_rows=[int(v) for v in member_shift_rows] if member_shift_rows else None)
 
 
 def check_compatible(checkpoint: Checkpoint, method: str, network: NetworkConfig,

@@ -6,7 +6,9 @@
     scorer.image_shape        # (rows, cols) the model expects, e.g. (256, 256)
     rewards = scorer.score(images)   # uint8 (N, rows, cols) -> float64 (N,) in [0, 1]
 
-Scoring runs without gradients in batches of ``batch_size`` on the GPU when one is present.
+Scoring runs without gradients in batches of ``batch_size`` on the GPU when one is present.  An ensemble
+with ``member_shift_rows`` (``sonographer reward ensemble --shift-rows``) has each network score the image
+shifted up by its own number of rows before the mean.
 
 Calibration: a checkpoint may carry a calibration (``sonographer reward calibrate``) fitted on its
 training demonstrations: the network's raw reward ``r`` is mapped to ``clip((r - low) / (high - low), 0, 1)``
@@ -25,7 +27,7 @@ import numpy as np
 import torch
 
 from sonographer.errors import DataError, SonographerError
-from sonographer.models.checkpoint import Checkpoint, load_checkpoint
+from sonographer.models.checkpoint import Checkpoint, load_checkpoint, shift_rows
 from sonographer.models.datasets import check_image_shape
 from sonographer.models.networks import preprocess_images
 
@@ -73,6 +75,7 @@ class RewardScorer:
         self.image_shape: tuple[int, int] = tuple(checkpoint.image_shape)
         self.method = checkpoint.method
         self.calibration = checkpoint.calibration if calibrated else None
+        self.member_shift_rows: list[int] = list(checkpoint.member_shift_rows or [0] * len(self.models))
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike, device: str | None = None, batch_size: int = 256,
@@ -102,8 +105,9 @@ class RewardScorer:
         with torch.no_grad():
             for start in range(0, len(images), self.batch_size):
                 chunk = images[start: start + self.batch_size]
-                x = preprocess_images(chunk, self.checkpoint.network).to(self.device)
-                rewards = [model.reward(x) for model in self.models]
+                inputs = {shift: preprocess_images(shift_rows(chunk, shift), self.checkpoint.network).to(self.device)
+                          for shift in set(self.member_shift_rows)}
+                rewards = [model.reward(inputs[shift]) for model, shift in zip(self.models, self.member_shift_rows)]
                 out[start: start + len(chunk)] = torch.stack(rewards).mean(0).double().cpu().numpy()
         return out
 

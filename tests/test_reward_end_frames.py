@@ -29,7 +29,7 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
     record_demonstrations(config, tmp_path / "demos", show_progress=False)
     report = tmp_path / "end.json"
     assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path / "demos"),
-                               "--along-beam-mm", "-2", "0", "--report", str(report)]) == 0
+                               "--along-beam-mm", "-2", "0", "--speckle-seeds", "2", "--report", str(report)]) == 0
     rows = json.loads(report.read_text())["demonstrations"]
     assert [r["name"] for r in rows] == ["kidney_seen_00", "kidney_seen_01"]
     for r in rows:
@@ -41,6 +41,10 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
     # which scores below the on-target end frame
     assert rows[0]["along_beam"]["rewards"][0] < rows[0]["at_recorded"] - 0.3
     assert rows[0]["kinematic_standard"] == rows[1]["kinematic_standard"]
+    speckle = rows[0]["other_speckle"]
+    assert speckle["seeds"] == [1, 2] and len(speckle["rewards"]) == 2
+    assert speckle["rewards"][0] != speckle["rewards"][1]  # other scatterers, other images, other scores
+    assert speckle["mean"] == pytest.approx(np.mean(speckle["rewards"]))
     assert rows[1]["kinematic_end"] < rows[0]["kinematic_end"]  # the planted off-target end scores lower
     assert "kidney_seen_01" in capsys.readouterr().out
     assert "station_vs_plan_mm" not in rows[0]  # kinematic poses are the plan's own
@@ -66,6 +70,16 @@ def test_moved_along_beam_translates_along_the_pose_own_z_axis():
     np.testing.assert_allclose(moved[:3, 3], [0.01, 0.018, 0.03], atol=1e-12)
     np.testing.assert_array_equal(moved[:3, :3], X[:3, :3])
     assert X[1, 3] == 0.02  # the input is not modified
+
+
+@pytest.mark.parametrize("flags, message", [(["--along-beam-mm", "nan"], "finite"),
+                                            (["--along-beam-mm", "25"], "within"),
+                                            (["--speckle-seeds", "-1"], ">= 0")])
+def test_bad_scan_options_are_one_line_errors(flags, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        load_script().main(["--model", "m.pt", "--demos", "d", *flags])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
 
 
 def test_a_folder_without_demos_json_is_a_one_line_error(tmp_path, capsys):

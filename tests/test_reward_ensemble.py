@@ -1,5 +1,6 @@
 """Seed ensembles of reward checkpoints: the mean of the members' rewards, saved and loaded as one
-checkpoint (format version 2), refused when the members do not match; ``sonographer reward ensemble``."""
+checkpoint (format version 2; 3 with per-network row shifts), refused when the members do not match;
+``sonographer reward ensemble``."""
 
 import numpy as np
 import pytest
@@ -49,7 +50,7 @@ def test_ensemble_scores_the_mean_of_its_members_and_round_trips(tmp_path):
 
 def test_ensemble_refuses_members_that_do_not_match(tmp_path):
     a = load_checkpoint(_member(tmp_path, 0))
-    with pytest.raises(DataError, match="at least two"):
+    with pytest.raises(DataError, match="at least two networks"):
         make_ensemble([a])
     other_net = NetworkConfig(image_size=(16, 16), channels=(4, 4), latent_dim=4, reward_hidden=(8,))
     with pytest.raises(DataError, match="another architecture"):
@@ -78,3 +79,68 @@ def test_ensemble_command_writes_a_calibratable_checkpoint_and_refuses_to_overwr
     assert main(["reward", "ensemble", "--models", *paths, "--out", paths[0]]) == 2
     assert "also an input" in capsys.readouterr().err
     assert (tmp_path / "m0_mi-gpsr_8.pt").read_bytes() == before
+
+
+def test_shift_rows_moves_content_up_or_down_and_repeats_the_edge_row():
+    from sonographer.models.checkpoint import shift_rows
+
+    images = np.arange(2 * 4 * 3, dtype=np.uint8).reshape(2, 4, 3)
+    up = shift_rows(images, 1)
+    np.testing.assert_array_equal(up[:, :3], images[:, 1:])
+    np.testing.assert_array_equal(up[:, 3], images[:, 3])
+    down = shift_rows(images, -2)
+    np.testing.assert_array_equal(down[:, 2:], images[:, :2])
+    np.testing.assert_array_equal(down[:, 0], images[:, 0])
+    np.testing.assert_array_equal(down[:, 1], images[:, 0])
+    assert shift_rows(images, 0) is images
+
+
+def test_member_shifts_score_each_network_on_its_own_shifted_image_and_round_trip(tmp_path):
+    from sonographer.models.checkpoint import shift_rows
+
+    paths = [_member(tmp_path, s) for s in (0, 1, 2)]
+    images = np.random.default_rng(1).integers(0, 256, (6, 32, 32), dtype=np.uint8)
+    shifts = [-2, 0, 3]
+    expected = np.mean([RewardScorer.from_checkpoint(p, calibrated=False).raw_score(shift_rows(images, s))
+                        for p, s in zip(paths, shifts)], axis=0)
+    out = tmp_path / "shifted.pt"
+    save_checkpoint(out, make_ensemble([load_checkpoint(p) for p in paths], shifts))
+    assert torch.load(out, weights_only=True)["format_version"] == 3
+    loaded = load_checkpoint(out)
+    assert loaded.member_shift_rows == shifts
+    np.testing.assert_allclose(RewardScorer(loaded, batch_size=4).raw_score(images), expected, atol=1e-6)
+    plain = RewardScorer(make_ensemble([load_checkpoint(p) for p in paths])).raw_score(images)
+    assert np.abs(plain - expected).max() > 1e-4  # the shifts change the scores: the test can fail
+    # An ensemble alone is re-made with new shifts; without new shifts its own are refused, not dropped.
+    again = make_ensemble([loaded], [0, 0, 0])
+    np.testing.assert_allclose(RewardScorer(again).raw_score(images), plain, atol=1e-6)
+    with pytest.raises(DataError, match="do not carry over"):
+        make_ensemble([loaded, load_checkpoint(paths[0])])
+
+
+@pytest.mark.parametrize("shifts, message", [([0, 1], "2 row shifts for 3"), ([0, 1, 5], "exceed"),
+                                             ([0, 1.5, 2], "whole numbers")])
+def test_bad_member_shifts_are_refused(tmp_path, shifts, message):
+    members = [load_checkpoint(_member(tmp_path, s)) for s in (0, 1, 2)]
+    with pytest.raises(DataError, match=message):
+        make_ensemble(members, shifts)
+
+
+def test_a_checkpoint_with_bad_stored_shifts_is_refused_at_load(tmp_path):
+    out = tmp_path / "ens.pt"
+    save_checkpoint(out, make_ensemble([load_checkpoint(_member(tmp_path, s)) for s in (0, 1)], [0, 1]))
+    payload = torch.load(out, weights_only=True)
+    payload["member_shift_rows"] = [0]
+    torch.save(payload, out)
+    with pytest.raises(DataError, match="1 row shifts for 2"):
+        load_checkpoint(out)
+
+
+def test_ensemble_command_with_shift_rows(tmp_path, capsys):
+    paths = [str(_member(tmp_path, s)) for s in (0, 1)]
+    out = tmp_path / "ens.pt"
+    assert main(["reward", "ensemble", "--models", *paths, "--out", str(out), "--shift-rows", "-1", "1"]) == 0
+    assert load_checkpoint(out).member_shift_rows == [-1, 1]
+    assert "rows shifted by [-1, 1]" in capsys.readouterr().out
+    assert main(["reward", "ensemble", "--models", *paths, "--out", str(tmp_path / "x.pt"), "--shift-rows", "1"]) == 2
+    assert "1 row shifts for 2" in capsys.readouterr().err

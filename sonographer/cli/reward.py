@@ -53,8 +53,13 @@ def register(subparsers) -> None:
                                      "(e.g. the same training run with --seed 0, 1, 2); a member that is an "
                                      "ensemble contributes each of its networks (grow an ensemble by more seeds). "
                                      "The ensemble has no calibration: run 'sonographer reward calibrate' on it.")
-    ens.add_argument("--models", nargs="+", required=True, metavar="CKPT", help="two or more reward checkpoints")
+    ens.add_argument("--models", nargs="+", required=True, metavar="CKPT",
+                     help="reward checkpoints with two or more networks in all (one ensemble alone with --shift-rows)")
     ens.add_argument("--out", required=True, help="the ensemble checkpoint to write (not one of --models)")
+    ens.add_argument("--shift-rows", nargs="+", type=int, default=None, metavar="ROWS",
+                     help="one whole number per network: network k scores the image shifted up by ROWS (down when "
+                          "negative), a test-time average over small depth shifts at the same cost, e.g. -2 -1 0 1 2 "
+                          "for five networks; an ensemble given alone is re-made with these shifts")
     ens.add_argument("--report", default=None, help="write the JSON report here")
     ens.set_defaults(func=run_ensemble)
 
@@ -226,13 +231,15 @@ def run_ensemble(args) -> int:
     check_output_path(args.out, args.models)
     if args.report:
         check_output_path(args.report, [*args.models, args.out])
-    ensemble = make_ensemble([load_checkpoint(path) for path in args.models])
+    ensemble = make_ensemble([load_checkpoint(path) for path in args.models], args.shift_rows)
     save_checkpoint(args.out, ensemble)
-    print(f"ensemble of {ensemble.n_members} {ensemble.method} checkpoints "
+    shifts = f", rows shifted by {ensemble.member_shift_rows}" if ensemble.member_shift_rows else ""
+    print(f"ensemble of {ensemble.n_members} {ensemble.method} networks{shifts} "
           f"({len(ensemble.info['train_demonstrations'])} training demonstrations in all); wrote {args.out}")
     if args.report:
         write_json_report(args.report, {"out": str(args.out), "method": ensemble.method,
                                         "members": ensemble.info["members"],
+                                        "member_shift_rows": ensemble.member_shift_rows,
                                         "train_demonstrations": ensemble.info["train_demonstrations"]})
     return 0
 
