@@ -1,24 +1,19 @@
 """scripts/reward_end_frames.py: re-planned end poses scored beside the recorded last frames."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_script as load_conftest_script
 
 from sonographer.demos.expert import ExpertConfig
 from sonographer.demos.recording import RecordConfig, record_demonstrations
 from sonographer.models.scoring import default_checkpoint
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "reward_end_frames.py"
-
 
 def load_script():
-    spec = importlib.util.spec_from_file_location("reward_end_frames", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_conftest_script("reward_end_frames")
 
 
 def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose(tmp_path, capsys):

@@ -1,19 +1,14 @@
 """scripts/reward_validation_decision.py: the pre-registered shipping rule computed from evaluation reports."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "reward_validation_decision.py"
+from conftest import load_script as load_conftest_script
 
 
 def load_script():
-    spec = importlib.util.spec_from_file_location("reward_validation_decision", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_conftest_script("reward_validation_decision")
 
 
 def write_report(path: Path, spearman: float, last: float, count: int = 3, calibrated: bool = True) -> None:
