@@ -12,7 +12,10 @@ these images are scored with a reward checkpoint:
   recording this is the recorded frame itself; for a station recording, the station's pose without the
   station);
 - ``along_beam``: the simulator's images at the recorded last pose moved along its beam axis z_I by each of
-  ``--along-beam-mm`` (positive: pressed deeper), scored (``offsets_mm``, ``rewards``).
+  ``--along-beam-mm`` (positive: pressed deeper), scored (``offsets_mm``, ``rewards``);
+- ``other_speckle`` (with ``--speckle-seeds N``): the image at the recorded last pose from simulators with
+  seeds 1..N, i.e. the same pose and anatomy with other scatterer realizations (``seeds``, ``rewards``,
+  their ``mean`` and ``std``): how much of the score is speckle.
 
 If ``kinematic_end`` is high and ``station_last`` low, the shortfall comes from how the station's images
 differ from the simulator's at the same planned pose; if ``kinematic_end`` is already low, from the
@@ -61,8 +64,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--along-beam-mm", type=float, nargs="+", default=[-0.5, 0.5, 1.0],
                         metavar="MM", help="offsets along the beam of the recorded last pose to score, mm "
                         "(positive: deeper; default -0.5 0.5 1)")
+    parser.add_argument("--speckle-seeds", type=int, default=0, metavar="N",
+                        help="also score the recorded last pose with N other scatterer realizations (default 0)")
     parser.add_argument("--report", help="JSON report path")
     args = parser.parse_args(argv)
+    if not all(np.isfinite(args.along_beam_mm)) or max(abs(v) for v in args.along_beam_mm) > 20.0:
+        parser.error("--along-beam-mm: offsets must be finite and within +-20 mm")
+    if args.speckle_seeds < 0:
+        parser.error(f"--speckle-seeds must be >= 0, got {args.speckle_seeds}")
 
     import torch
 
@@ -86,7 +95,10 @@ def main(argv: list[str] | None = None) -> int:
         demos = {d.name: d for d in load_demonstrations([args.demos])}
         phantom = get_phantom(config.phantom)
         preset = get_preset(preset_name_for(config, phantom), config.gain_db)
-        simulator = BModeSimulator(phantom, preset, geometry=preset.geometry(config.rows, config.cols), seed=0)
+        geometry = preset.geometry(config.rows, config.cols)
+        simulator = BModeSimulator(phantom, preset, geometry=geometry, seed=0)
+        other_speckle = [BModeSimulator(phantom, preset, geometry=geometry, seed=seed)
+                         for seed in range(1, args.speckle_seeds + 1)]
         standard = simulator.image(lowered_to_contact(phantom.target_pose_Ph(), config.press_depth_m),
                                    float(config.expert.contact_force_N))
         X_WPh = None
@@ -118,6 +130,11 @@ def main(argv: list[str] | None = None) -> int:
                                        for mm in offsets_mm]))
             row["at_recorded"] = float(r[0])
             row["along_beam"] = {"offsets_mm": list(args.along_beam_mm), "rewards": [float(v) for v in r[1:]]}
+            if other_speckle:
+                r = scorer.score(np.stack([sim.image(X_PhI_recorded, force) for sim in other_speckle]))
+                row["other_speckle"] = {"seeds": list(range(1, args.speckle_seeds + 1)),
+                                        "rewards": [float(v) for v in r], "mean": float(r.mean()),
+                                        "std": float(r.std(ddof=1)) if r.size > 1 else 0.0}
             rows.append(row)
     except SonographerError as error:
         print(f"error: {error}", file=sys.stderr)
@@ -133,8 +150,11 @@ def main(argv: list[str] | None = None) -> int:
         if "station_vs_plan_mm" in row:
             pose = "   " + ", ".join(f"{v:+.2f}" for v in row["station_vs_plan_mm"]) + f"; {row['station_vs_plan_deg']:.2f}"
         along = " ".join(f"{v:.3f}" for v in row["along_beam"]["rewards"])
+        speckle = ""
+        if "other_speckle" in row:
+            speckle = f"   other speckle {row['other_speckle']['mean']:.3f} +- {row['other_speckle']['std']:.3f} (sd)"
         print(f"{row['name']:24s} {row['station_last']:12.3f} {row['kinematic_end']:14.3f} "
-              f"{row['kinematic_standard']:19.3f} {row['at_recorded']:12.3f}   {along}{pose}")
+              f"{row['kinematic_standard']:19.3f} {row['at_recorded']:12.3f}   {along}{pose}{speckle}")
     if args.report:
         write_json_report(args.report, {"model": args.model, "demos": args.demos, "demonstrations": rows})
     return 0

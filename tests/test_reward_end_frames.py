@@ -1,7 +1,6 @@
 """scripts/reward_end_frames.py: re-planned end poses scored beside the recorded last frames."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
