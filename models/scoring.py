@@ -37,15 +37,17 @@ DEFAULT_CHECKPOINTS = {"vessel": "mi_gpsr_vessel.pt", "heart": "mi_gpsr_heart.pt
 
 MULTI_PHANTOM_CHECKPOINTS = {"vessel": "mi_gpsr_vessel_multi.pt", "heart": "mi_gpsr_heart_multi.pt",
                              "kidney": "mi_gpsr_kidney_multi.pt"}
-"""MI-GPSR trained on the seen phantom and six randomized phantoms of each anatomy with the display-gain
-augmentation, a five-seed ensemble (``scripts/reward_multi_phantom.sh``; docs/reward.md, "Seventh" to
-"Ninth session"): better on unseen phantoms."""
+"""MI-GPSR trained on the seen phantom and randomized phantoms of each anatomy (six for the vessel, twelve
+for the heart and kidney since the tenth session) with the display-gain augmentation, five-seed ensembles
+(the heart's and kidney's shift-jittered: each network scores the image shifted by -2..2 rows;
+``scripts/reward_multi_phantom.sh``; docs/reward.md, "Seventh" to "Tenth session"): better on unseen
+phantoms."""
 
 
 def default_checkpoint(anatomy: str = "vessel", multi_phantom: bool = False) -> Path:
     """Path of the shipped MI-GPSR checkpoint for ``anatomy`` ("vessel", "heart", "kidney").
 
-    ``multi_phantom`` picks the model trained on the seen and six randomized phantoms
+    ``multi_phantom`` picks the model trained on the seen and randomized phantoms
     (:data:`MULTI_PHANTOM_CHECKPOINTS`) instead of the one-phantom default (:data:`DEFAULT_CHECKPOINTS`)."""
     table = MULTI_PHANTOM_CHECKPOINTS if multi_phantom else DEFAULT_CHECKPOINTS
     if anatomy not in table:

@@ -35,10 +35,17 @@ def test_default_checkpoint_prefers_the_standard_plane(anatomy):
     assert r[0] > 0.7 and r[0] > r[1:].max() + 0.2, r
 
 
+MULTI_PHANTOM_RECIPES = {  # anatomy: (phantoms trained on, member row shifts) of the shipped ensembles
+    "vessel": (7, None),                     # ninth session: seen + 6 randomized phantoms
+    "heart": (13, [-2, -1, 0, 1, 2]),        # tenth session: seen + 12 randomized phantoms, shift-jittered
+    "kidney": (13, [-2, -1, 0, 1, 2]),
+}
+
+
 @pytest.mark.parametrize("anatomy", sorted(DEFAULT_CHECKPOINTS))
 def test_multi_phantom_checkpoint_prefers_the_unseen_phantoms_standard_plane(anatomy):
-    """The multi-phantom ensemble (seen + six randomized phantoms, 66 dB, display-gain augmentation p = 0.5;
-    seeds 0-4) on the unseen phantom at 48 dB."""
+    """The multi-phantom ensemble (the seen and randomized phantoms at 66 dB, display-gain augmentation
+    p = 0.5; seeds 0-4; docs/reward.md) on the unseen phantom at 48 dB."""
     from sonographer.models.checkpoint import load_checkpoint
 
     path = default_checkpoint(anatomy, multi_phantom=True)
@@ -46,7 +53,10 @@ def test_multi_phantom_checkpoint_prefers_the_unseen_phantoms_standard_plane(ana
     checkpoint = load_checkpoint(path)
     assert checkpoint.method == "mi-gpsr" and checkpoint.calibration is not None
     assert [m["seed"] for m in checkpoint.info["members"]] == [0, 1, 2, 3, 4]  # the documented recipe
-    assert checkpoint.train["augment_gain_p"] == 0.5                           # (ninth session)
+    assert checkpoint.train["augment_gain_p"] == 0.5
+    phantoms, shifts = MULTI_PHANTOM_RECIPES[anatomy]
+    assert len({name.rsplit("_", 1)[0] for name in checkpoint.info["train_demonstrations"]}) == phantoms
+    assert checkpoint.member_shift_rows == shifts
     assert checkpoint.tilt_prior is not None
     r = standard_plane_and_off_target_rewards(RewardScorer(checkpoint), f"{anatomy}_unseen", gain_db=48.0)
     assert np.all((r >= 0) & (r <= 1))
