@@ -15,11 +15,19 @@
 # the one with the higher mean of (Spearman + calibrated last frame) over them is shipped as
 # models/checkpoints/mi_gpsr_<anatomy>_multi.pt: g50ens5 for all three anatomies (docs/reward.md).
 #
+# Tenth session: six more randomized phantoms per anatomy (r12: twelve in all; seeds 1000/1100/1200 + k), the
+# same recipe with seeds 0-4, ensembled and calibrated, chosen over g50ens5 on five validation sets (the
+# three above plus <anatomy>_random_42_48db, _43_48db); then the same ensemble with its networks scoring
+# the image shifted by -2..2 rows, chosen over the unshifted one on three more validation sets ($VAL2:
+# <anatomy>_seen_val2, _random_44_48db, _random_45_48db).  The decisions are
+# scripts/reward_validation_decision.py's; for the heart and the kidney both went to the new model, shipped as
+# models/checkpoints/mi_gpsr_<anatomy>_multi.pt (docs/reward.md, "Tenth session").
+#
 # kidney_random_2 is not used: the station's safety stop latched in its first demonstration (the
 # expert's path ran over the block's edge), so the kidney uses random phantoms 0, 1, 3, 4, 5, 6.
 #
-# Usage: scripts/reward_multi_phantom.sh [SEEN_DEMOS] [FAN_DEMOS] [RANDOM_DEMOS] [OUT] [VAL]
-#        (defaults runs/demos_station runs/demos_fan runs/demos_rand runs/rand runs/demos_val); SEEN_DEMOS must hold
+# Usage: scripts/reward_multi_phantom.sh [SEEN_DEMOS] [FAN_DEMOS] [RANDOM_DEMOS] [OUT] [VAL] [VAL2]
+#        (defaults runs/demos_station runs/demos_fan runs/demos_rand runs/rand runs/demos_val runs/demos_val2); SEEN_DEMOS must hold
 #        the <anatomy>_seen, _seen_test and _unseen sets of scripts/reward_record_station.sh, FAN_DEMOS the
 #        fanned kidney_seen set of scripts/make_default_checkpoint.sh.  Sets already recorded are kept.
 # Cost on the 2-core machine: recording about 2 minutes per set, MI-GPSR about 8-15 minutes per model with
@@ -32,6 +40,7 @@ FAN=${2:-runs/demos_fan}
 RAND=${3:-runs/demos_rand}
 OUT=${4:-runs/rand}
 VAL=${5:-runs/demos_val}
+VAL2=${6:-runs/demos_val2}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 FLAGS=(--select 6 --validation 1 --steps 6000 --image-size 64 64 --channels 8 16 32 32 --pool-rows
        --normalization standardize)
@@ -54,10 +63,37 @@ record_validation() {  # anatomy index: the ninth session's validation sets (nev
       --seed $((600 + 10 * i + K)) --gain-db 48 --rows 128 --cols 128 --station --out "$VAL/${a}_random_${K}_48db"
   done
 }
-validate() {  # checkpoint stem: evaluate on the validation sets
-  local v
-  for v in seen_val random_40_48db random_41_48db; do
-    sonographer reward evaluate --model "$1.cal.pt" --demos "$VAL/${a}_$v" --report "$1.val.$v.json"
+validate() {  # checkpoint stem [sets...]: evaluate on the validation sets that were recorded completely
+  local stem=$1 v; shift
+  local sets=${*:-seen_val random_40_48db random_41_48db}
+  for v in $sets; do
+    if [ -f "$VAL/${a}_$v/demos.json" ]; then
+      sonographer reward evaluate --model "$stem.cal.pt" --demos "$VAL/${a}_$v" --report "$stem.val.$v.json"
+    else
+      echo "validation set ${a}_$v was not recorded completely: skipped"
+    fi
+  done
+}
+decide() {  # candidate-pattern baseline-pattern report sets...: the pre-registered rule on the complete sets
+  local candidate=$1 baseline=$2 report=$3 v complete=(); shift 3
+  for v in "$@"; do  # a set whose recording stopped early has no demos.json and is skipped, as the protocol says
+    if [ -f "$VAL/${a}_$v/demos.json" ] || [ -f "$VAL2/${a}_$v/demos.json" ]; then complete+=("$v"); fi
+  done
+  python scripts/reward_validation_decision.py --sets "${complete[@]}" --candidate "$candidate" \
+    --baseline "$baseline" --report "$report"
+}
+
+record_tenth() {  # anatomy index: the tenth session's validation sets (K = 42, 43 in $VAL; val2 sets in $VAL2)
+  local a=$1 i=$2 K
+  for K in 42 43; do
+    [ -d "$VAL/${a}_random_${K}_48db" ] || sonographer demos record --phantom "${a}_random_$K" --count 3 \
+      --seed $((600 + 10 * i + K)) --gain-db 48 --rows 128 --cols 128 --station --out "$VAL/${a}_random_${K}_48db" || true
+  done
+  [ -d "$VAL2/${a}_seen_val2" ] || sonographer demos record --phantom "${a}_seen" --count 3 --seed $((800 + i)) \
+    --rows 128 --cols 128 --station --out "$VAL2/${a}_seen_val2"
+  for K in 44 45; do
+    [ -d "$VAL2/${a}_random_${K}_48db" ] || sonographer demos record --phantom "${a}_random_$K" --count 3 \
+      --seed $((800 + 10 * i + K)) --gain-db 48 --rows 128 --cols 128 --station --out "$VAL2/${a}_random_${K}_48db"
   done
 }
 
@@ -105,5 +141,31 @@ for a in vessel heart kidney; do
   validate "$OUT/g50ens5_mi-gpsr_$a"
   train r7 gpsr 0
   train r7 ptr 0
+  # Tenth session.
+  case $a in vessel) ks2="6 7 8 9 10 11"; base2=1000 ;; heart) ks2="6 7 8 9 10 11"; base2=1100 ;;
+             kidney) ks2="7 8 9 10 11 12"; base2=1200 ;; esac
+  for k in $ks2; do
+    record "$a" "$k" $((base2 + k)) "${extra[@]}"
+    [ -f "$RAND/${a}_random_$k/demos.json" ] && dirs+=("$RAND/${a}_random_$k")
+  done
+  record_tenth "$a" "$i"
+  for s in 0 1 2 3 4; do train "r12s$s" mi-gpsr "$s" --augment-gain 0.5; done
+  sonographer reward ensemble --models "$OUT"/r12s{0,1,2,3,4}_mi-gpsr_"$a".pt --out "$OUT/r12ens5_mi-gpsr_$a.pt"
+  evaluate_calibrated "$OUT/r12ens5_mi-gpsr_$a"
+  sets5="seen_val random_40_48db random_41_48db random_42_48db random_43_48db"
+  validate "$OUT/r12ens5_mi-gpsr_$a" $sets5
+  validate "$OUT/g50ens5_mi-gpsr_$a" random_42_48db random_43_48db
+  decide "r12=$OUT/r12ens5_mi-gpsr_$a.val.{set}.json" "g50=$OUT/g50ens5_mi-gpsr_$a.val.{set}.json" \
+    "$OUT/decision_r12_$a.json" $sets5
+  sonographer reward ensemble --models "$OUT/r12ens5_mi-gpsr_$a.pt" --shift-rows -2 -1 0 1 2 --out "$OUT/r12sh_mi-gpsr_$a.pt"
+  evaluate_calibrated "$OUT/r12sh_mi-gpsr_$a"
+  for v in seen_val2 random_44_48db random_45_48db; do
+    for m in r12ens5 r12sh; do
+      sonographer reward evaluate --model "$OUT/${m}_mi-gpsr_$a.cal.pt" --demos "$VAL2/${a}_$v" \
+        --report "$OUT/${m}_mi-gpsr_$a.val2.$v.json"
+    done
+  done
+  decide "r12sh=$OUT/r12sh_mi-gpsr_$a.val2.{set}.json" "r12=$OUT/r12ens5_mi-gpsr_$a.val2.{set}.json" \
+    "$OUT/decision_shift_$a.json" seen_val2 random_44_48db random_45_48db
 done
 python scripts/reward_multi_table.py "$OUT"
