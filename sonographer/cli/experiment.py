@@ -42,7 +42,7 @@ def register(subparsers) -> None:
     parser.add_argument("--model", action="append", default=[], metavar="ANATOMY=CKPT",
                         help="reward checkpoint for an anatomy kind (vessel, kidney, heart); repeatable")
     parser.add_argument("--multi-phantom-models", action="store_true",
-                        help="use the shipped multi-phantom reward models (trained on the seen and six randomized "
+                        help="use the shipped multi-phantom reward models (trained on the seen and randomized "
                              "phantoms) for the anatomies without --model")
     parser.add_argument("--processes", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--ray", default=None, metavar="ADDRESS",

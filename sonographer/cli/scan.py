@@ -31,7 +31,7 @@ def register(subparsers) -> None:
                         help="reward checkpoint (default: the shipped model for the phantom's anatomy)")
     parser.add_argument("--multi-phantom-model", action="store_true",
                         help="without --model: the shipped multi-phantom model of the anatomy (trained on the seen "
-                             "and six randomized phantoms) instead of the one-phantom default")
+                             "and randomized phantoms) instead of the one-phantom default")
     parser.add_argument("--strategy", default=None, choices=("grid", "pattern", "golden"),
                         help="fine-search strategy (default: the scenario's fine_search.strategy)")
     parser.add_argument("--out", default="scan_output", metavar="DIR",
