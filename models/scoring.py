@@ -37,11 +37,10 @@ DEFAULT_CHECKPOINTS = {"vessel": "mi_gpsr_vessel.pt", "heart": "mi_gpsr_heart.pt
 
 MULTI_PHANTOM_CHECKPOINTS = {"vessel": "mi_gpsr_vessel_multi.pt", "heart": "mi_gpsr_heart_multi.pt",
                              "kidney": "mi_gpsr_kidney_multi.pt"}
-"""MI-GPSR trained on the seen phantom and randomized phantoms of each anatomy (six for the vessel, twelve
-for the heart and kidney since the tenth session) with the display-gain augmentation, five-seed ensembles
-(the heart's and kidney's shift-jittered: each network scores the image shifted by -2..2 rows;
-``scripts/reward_multi_phantom.sh``; docs/reward.md, "Seventh" to "Tenth session"): better on unseen
-phantoms."""
+"""MI-GPSR trained on the seen phantom and twelve randomized phantoms of each anatomy (six until the tenth
+session) with the display-gain augmentation, five-seed ensembles (the heart's and kidney's shift-jittered:
+each network scores the image shifted by -2..2 rows; ``scripts/reward_multi_phantom.sh``; docs/reward.md,
+"Seventh" to "Tenth session"): better on unseen phantoms."""
 
 
 def default_checkpoint(anatomy: str = "vessel", multi_phantom: bool = False) -> Path:
@@ -66,6 +65,8 @@ class RewardScorer:
         checkpoint: the loaded :class:`~sonographer.models.checkpoint.Checkpoint`.
         image_shape: (rows, cols) of the images the model was trained on; other sizes are refused.
         method: "ptr", "gpsr" or "mi-gpsr".
+        member_shift_rows: per network, the rows the image is shifted up by before that network scores it
+            (all 0 unless the checkpoint is a shift-jittered ensemble).
     """
 
     def __init__(self, checkpoint: Checkpoint, device: str | torch.device | None = None, batch_size: int = 256,
