@@ -28,7 +28,7 @@ planned image frame I, x along the probe, z along the beam; ``station_vs_plan_de
 them), i.e. how far the robot ended from the plan.  Usage::
 
     python scripts/reward_end_frames.py --model models/checkpoints/mi_gpsr_kidney_multi.pt \
-        --demos runs/demos_station/kidney_unseen [--along-beam-mm -0.5 0.5 1] [--report PATH]
+        --demos runs/demos_station/kidney_unseen [--along-beam-mm -0.5 0.5 1] [--speckle-seeds 5] [--report PATH]
 """
 
 from __future__ import annotations
