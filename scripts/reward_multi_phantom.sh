@@ -54,14 +54,15 @@ record() {  # anatomy k seed [extra flags]
   fi
 }
 
+record_set() {  # out phantom seed [flags]: 3 validation demonstrations, unless already recorded
+  local out=$1 phantom=$2 seed=$3; shift 3
+  [ -d "$out" ] || sonographer demos record --phantom "$phantom" --count 3 --seed "$seed" --rows 128 --cols 128 \
+    --station --out "$out" "$@"
+}
 record_validation() {  # anatomy index: the ninth session's validation sets (never trained on)
   local a=$1 i=$2 K
-  [ -d "$VAL/${a}_seen_val" ] || sonographer demos record --phantom "${a}_seen" --count 3 --seed $((600 + i)) \
-    --rows 128 --cols 128 --station --out "$VAL/${a}_seen_val"
-  for K in 40 41; do
-    [ -d "$VAL/${a}_random_${K}_48db" ] || sonographer demos record --phantom "${a}_random_$K" --count 3 \
-      --seed $((600 + 10 * i + K)) --gain-db 48 --rows 128 --cols 128 --station --out "$VAL/${a}_random_${K}_48db"
-  done
+  record_set "$VAL/${a}_seen_val" "${a}_seen" $((600 + i))
+  for K in 40 41; do record_set "$VAL/${a}_random_${K}_48db" "${a}_random_$K" $((600 + 10 * i + K)) --gain-db 48; done
 }
 validate() {  # checkpoint stem [sets...]: evaluate on the validation sets that were recorded completely
   local stem=$1 v; shift
@@ -85,16 +86,11 @@ decide() {  # candidate-pattern baseline-pattern report sets...: the pre-registe
 
 record_tenth() {  # anatomy index: the tenth session's validation sets (K = 42, 43 in $VAL; val2 sets in $VAL2)
   local a=$1 i=$2 K
-  for K in 42 43; do
-    [ -d "$VAL/${a}_random_${K}_48db" ] || sonographer demos record --phantom "${a}_random_$K" --count 3 \
-      --seed $((600 + 10 * i + K)) --gain-db 48 --rows 128 --cols 128 --station --out "$VAL/${a}_random_${K}_48db" || true
+  for K in 42 43; do  # a recording stopped by the safety stop leaves no demos.json; decide() skips that set
+    record_set "$VAL/${a}_random_${K}_48db" "${a}_random_$K" $((600 + 10 * i + K)) --gain-db 48 || true
   done
-  [ -d "$VAL2/${a}_seen_val2" ] || sonographer demos record --phantom "${a}_seen" --count 3 --seed $((800 + i)) \
-    --rows 128 --cols 128 --station --out "$VAL2/${a}_seen_val2"
-  for K in 44 45; do
-    [ -d "$VAL2/${a}_random_${K}_48db" ] || sonographer demos record --phantom "${a}_random_$K" --count 3 \
-      --seed $((800 + 10 * i + K)) --gain-db 48 --rows 128 --cols 128 --station --out "$VAL2/${a}_random_${K}_48db"
-  done
+  record_set "$VAL2/${a}_seen_val2" "${a}_seen" $((800 + i))
+  for K in 44 45; do record_set "$VAL2/${a}_random_${K}_48db" "${a}_random_$K" $((800 + 10 * i + K)) --gain-db 48; done
 }
 
 train() {  # tag method seed [extra train flags] (uses the loop's $a and dirs)
