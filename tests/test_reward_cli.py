@@ -51,6 +51,7 @@ def test_clean_train_evaluate_round_trip(tmp_path, capsys):
     ev = json.loads(report.read_text())
     assert {"spearman", "last_frame_reward", "per_phantom", "demonstrations"} <= set(ev)
     assert len(ev["demonstrations"]) == 9 and "synthetic" in ev["per_phantom"]
+    assert ev["networks"] == 1 and ev["member_shift_rows"] is None
     assert plot.stat().st_size > 1000
     # Calibration refits on the training demonstrations and records their final probe tilt.
     cal, cal_report = tmp_path / "m.cal.pt", tmp_path / "cal.json"

@@ -144,3 +144,15 @@ def test_ensemble_command_with_shift_rows(tmp_path, capsys):
     assert "rows shifted by [-1, 1]" in capsys.readouterr().out
     assert main(["reward", "ensemble", "--models", *paths, "--out", str(tmp_path / "x.pt"), "--shift-rows", "1"]) == 2
     assert "1 row shifts for 2" in capsys.readouterr().err
+
+
+def test_bench_reward_reports_the_networks_and_shifts_it_timed(tmp_path):
+    import json
+
+    paths = [str(_member(tmp_path, s)) for s in (0, 1)]
+    out, report = tmp_path / "ens.pt", tmp_path / "bench.json"
+    assert main(["reward", "ensemble", "--models", *paths, "--out", str(out), "--shift-rows", "-1", "1"]) == 0
+    assert main(["bench", "reward", "--model", str(out), "--batch", "16", "--report", str(report)]) == 0
+    bench = json.loads(report.read_text())
+    assert bench["networks"] == 2 and bench["member_shift_rows"] == [-1, 1]
+    assert bench["per_image_ms"] > 0 and bench["image_shape"] == [32, 32]

@@ -112,8 +112,8 @@ def run_evaluate(args) -> int:
             check_output_path(out, inputs)
     demos = load_demonstrations(args.demos)
     scorer, distance, evaluation = _evaluate_model(args.model, demos, args.own_distance, args.frames)
-    report = {"model": str(args.model), "method": scorer.method, "demos": [str(d) for d in args.demos],
-              "calibrated": scorer.calibration is not None,
+    report = {"model": str(args.model), "method": scorer.method, **_scoring_record(scorer),
+              "demos": [str(d) for d in args.demos], "calibrated": scorer.calibration is not None,
               "spearman": evaluation["spearman"], "spearman_sem": evaluation["spearman_sem"],
               "last_frame_reward": evaluation["last_frame_reward"],
               "last_frame_reward_sem": evaluation["last_frame_reward_sem"],
@@ -224,6 +224,11 @@ def run_calibrate(args) -> int:
     return 0
 
 
+def _scoring_record(scorer) -> dict:
+    """How a scorer scores, for reports: how many networks it averages and their row shifts (or None)."""
+    return {"networks": len(scorer.models), "member_shift_rows": scorer.checkpoint.member_shift_rows}
+
+
 def run_ensemble(args) -> int:
     from sonographer.models.checkpoint import load_checkpoint, make_ensemble, save_checkpoint
     from sonographer.reporting import check_output_path, write_json_report
@@ -299,7 +304,7 @@ def run_bench_reward(args) -> int:
     per_image_ms = 1000.0 * float(np.median(times)) / args.batch
     import torch
 
-    report = {"model": str(path), "method": scorer.method, "image_shape": [rows, cols],
+    report = {"model": str(path), "method": scorer.method, **_scoring_record(scorer), "image_shape": [rows, cols],
               "network_input": list(scorer.checkpoint.network.image_size), "batch": args.batch,
               "per_image_ms": per_image_ms, "batch_seconds": times, "device": str(scorer.device),
               "torch_threads": torch.get_num_threads()}
