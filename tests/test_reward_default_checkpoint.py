@@ -61,3 +61,18 @@ def test_multi_phantom_checkpoint_prefers_the_unseen_phantoms_standard_plane(ana
     r = standard_plane_and_off_target_rewards(RewardScorer(checkpoint), f"{anatomy}_unseen", gain_db=48.0)
     assert np.all((r >= 0) & (r <= 1))
     assert r[0] > 0.7 and r[0] > r[1:].max() + 0.2, r
+
+
+@pytest.mark.parametrize("multi_phantom", [False, True])
+@pytest.mark.parametrize("anatomy", sorted(DEFAULT_CHECKPOINTS))
+def test_the_calibration_report_shipped_beside_a_checkpoint_describes_that_checkpoint(anatomy, multi_phantom):
+    """``<checkpoint>.calibration.json`` (the ``reward calibrate`` report) must be the shipped file's own."""
+    import json
+
+    from sonographer.models.checkpoint import load_checkpoint
+
+    path = default_checkpoint(anatomy, multi_phantom=multi_phantom)
+    report = json.loads(path.with_name(path.stem + ".calibration.json").read_text())["calibration"]
+    calibration = load_checkpoint(path).calibration
+    assert (report["low"], report["high"]) == (calibration["low"], calibration["high"])
+    assert report["demonstrations"] == calibration["demonstrations"]
