@@ -3,7 +3,8 @@
 Each demonstration's recorded last frame is shifted up (positive) or down by whole rows
 (:func:`sonographer.models.checkpoint.shift_rows`: the edge row is repeated into the rows that open up)
 and scored with a reward checkpoint.  A reward that a sonographer would accept does not change much when
-the image moves by a fraction of a millimetre (one row of the 128-row, 55 mm live image is 0.43 mm).
+the image moves by a fraction of a millimetre (one row of a 128-row live image is 0.43 mm for the 55 mm
+ex-vivo preset, 0.39 mm for the 50 mm vascular one).
 Prints, per folder, the mean over its demonstrations for every shift.  Usage::
 
     python scripts/reward_row_shifts.py --model models/checkpoints/mi_gpsr_kidney_multi.pt \\

@@ -34,16 +34,17 @@ def model_score(sets: dict[str, dict]) -> float:
     return sum(s["spearman"] + s["last_frame_reward"] for s in sets.values()) / len(sets)
 
 
-def decide(set_names: list[str], candidate_pattern: str, baseline_pattern: str) -> dict:
-    """The decision record: per model the per-set figures and the score, and whether the candidate wins."""
+def decide(set_names: list[str], candidate: tuple[str, str], baseline: tuple[str, str]) -> dict:
+    """The decision record for ``candidate`` and ``baseline`` (each ``(name, pattern)``): per model its name,
+    per-set figures and score, and whether the candidate wins."""
     models = {}
-    for role, pattern in (("candidate", candidate_pattern), ("baseline", baseline_pattern)):
-        paths = {name: Path(pattern.format(set=name)) for name in set_names}
+    for role, (name, pattern) in (("candidate", candidate), ("baseline", baseline)):
+        paths = {set_name: Path(pattern.format(set=set_name)) for set_name in set_names}
         missing = [str(path) for path in paths.values() if not path.is_file()]
         if missing:
             raise FileNotFoundError(f"{role}: no evaluation report {', '.join(missing)}")
-        sets = {name: set_summary(path) for name, path in paths.items()}
-        models[role] = {"sets": sets, "score": model_score(sets)}
+        sets = {set_name: set_summary(path) for set_name, path in paths.items()}
+        models[role] = {"name": name, "sets": sets, "score": model_score(sets)}
     return {"rule": "ship the candidate iff the mean over the validation sets of (Spearman + calibrated "
                     "last-frame reward) is higher than the baseline's",
             "validation_sets": set_names, **models,
@@ -64,8 +65,7 @@ def main(argv: list[str] | None = None) -> int:
             if not sep or "{set}" not in pattern:
                 raise ValueError(f"--{role} must be NAME=PATTERN with {{set}} in PATTERN, got {getattr(args, role)!r}")
             names[role] = (name, pattern)
-        decision = decide(args.sets, names["candidate"][1], names["baseline"][1])
-        decision["candidate"]["name"], decision["baseline"]["name"] = names["candidate"][0], names["baseline"][0]
+        decision = decide(args.sets, names["candidate"], names["baseline"])
         if args.report:
             from sonographer.reporting import write_json_report
             if Path(args.report).exists():
