@@ -244,7 +244,6 @@ def make_ensemble(members: list[Checkpoint], member_shift_rows: list[int] | None
     info = {"ensemble": True, "train_demonstrations": train_demos, "members": records}
     if member_shift_rows is not None:
         check_member_shifts(list(member_shift_rows), len(states), tuple(first.image_shape))
-        info["member_shift_rows"] = [int(v) for v in member_shift_rows]
     return Checkpoint(method=first.method, network=first.network, image_shape=tuple(first.image_shape),
                       model_state=states[0], train=dict(first.train), distance=first.distance,
                       info=info, ensemble_states=states[1:],
