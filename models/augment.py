@@ -20,6 +20,14 @@ offset of ``255 / dynamic_range_db`` per dB clipped to [0, 255] (the synthesizer
 48 dB against the training's 66 dB (-18 dB: 52 grey levels darker, with the dim speckle clipped to
 black), which the paper's +-25 brightness at p = 0.1 does not.
 
+Another, also off by default (``contact_loss_p = 0``; ``sonographer train --augment-contact-loss``), not in
+the paper: partial contact loss, as the station shows it when one end of the probe face lifts off the
+skin.  A band of ``contact_loss_width`` (fraction of the columns) at the left or the right edge, chosen
+with equal odds, is set to black (0), applied after the gain change and before the paper's seven.  In the
+station's recordings such bands are always contiguous from one edge, exactly 0, and 5-69 of 128 columns
+wide (5th-95th percentile); the default width range 0.05-0.55 covers that.  Pairs keep their labels, so
+the network learns to rank the visible part of the image and not how much of it is dark.
+
 The crop is vertical only because the lateral position of the target is part of what the reward ranks.
 The paper does not define the unsharp-masking magnitude's unit; here it is the percentage of the
 high-pass image ``image - blur(image, 2 px)`` added back (PIL's ``UnsharpMask(percent=...)`` convention).
@@ -55,10 +63,25 @@ class AugmentConfig:
     gain_db: tuple[float, float] = (-24.0, 6.0)
     gain_p: float = 0.0
     dynamic_range_db: float = 88.0
+    contact_loss_width: tuple[float, float] = (0.05, 0.55)
+    contact_loss_p: float = 0.0
 
 
 def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
     return float(rng.uniform(bounds[0], bounds[1]))
+
+
+def _lose_contact(image: np.ndarray, rng: np.random.Generator, width: tuple[float, float]) -> np.ndarray:
+    """A copy of ``image`` (rows, cols) with a band of ``width`` (fraction of the columns, drawn uniformly)
+    at the left or right edge set to 0."""
+    cols = image.shape[1]
+    band = min(cols, max(1, int(round(_uniform(rng, width) * cols))))
+    out = image.copy()
+    if rng.random() < 0.5:
+        out[:, :band] = 0.0
+    else:
+        out[:, cols - band:] = 0.0
+    return out
 
 
 def augment_image(image: np.ndarray, rng: np.random.Generator, config: AugmentConfig = AugmentConfig()
@@ -69,6 +92,8 @@ def augment_image(image: np.ndarray, rng: np.random.Generator, config: AugmentCo
     out = image.astype(np.float32)
     if config.gain_p and rng.random() < config.gain_p:
         out = np.clip(out + _uniform(rng, config.gain_db) * np.float32(255.0 / config.dynamic_range_db), 0.0, 255.0)
+    if config.contact_loss_p and rng.random() < config.contact_loss_p:
+        out = _lose_contact(out, rng, config.contact_loss_width)
     if rng.random() < config.blur_p:
         out = cv2.GaussianBlur(out, (0, 0), _uniform(rng, config.blur_sigma))
     if rng.random() < config.sharpen_p:

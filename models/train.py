@@ -53,6 +53,8 @@ class TrainConfig:
         augment: apply the paper's augmentation to training images.
         augment_gain_p: probability of the display-gain augmentation (:class:`AugmentConfig`, ``gain_p``;
             0 = the paper's seven transformations only).
+        augment_contact_loss_p: probability of the partial-contact-loss augmentation (a black band at one
+            image edge; :class:`AugmentConfig`, ``contact_loss_p``; 0 = off).
         augment_scale: augmentation runs on frames resized to this multiple of the network input size
             (0: the recorded size; 2 keeps augmentation cheap on a CPU).
         beta_kl: weight of the VAE's KL term (PTR, GPSR pre-training).
@@ -83,6 +85,7 @@ class TrainConfig:
     augment: bool = True
     augment_scale: int = 2
     augment_gain_p: float = 0.0
+    augment_contact_loss_p: float = 0.0
     beta_kl: float = 1.0
     w_rec: float = 1.0
     w_mi: float = 0.5
@@ -113,8 +116,9 @@ class TrainConfig:
         if bool(self.focus_phantom) != (float(self.focus_fraction) > 0.0):
             raise ConfigError("focus_phantom and focus_fraction go together: name the phantom and give a "
                               f"fraction in (0, 1] (got {self.focus_phantom!r} and {self.focus_fraction})")
-        if not 0.0 <= float(self.augment_gain_p) <= 1.0:
-            raise ConfigError(f"augment_gain_p is a probability in [0, 1], got {self.augment_gain_p}")
+        for name in ("augment_gain_p", "augment_contact_loss_p"):
+            if not 0.0 <= float(getattr(self, name)) <= 1.0:
+                raise ConfigError(f"{name} is a probability in [0, 1], got {getattr(self, name)}")
 
     def to_dict(self) -> dict:
         data = asdict(self)
@@ -292,7 +296,8 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
                         f"{', '.join(sorted({d.phantom for d in train_demos}))}")
     pooled = pool_demonstrations(train_demos, config.frames_per_demo, mode)
     distance: GlobalDistance = pooled.ranking.distance
-    augment = AugmentConfig(gain_p=config.augment_gain_p) if config.augment else None
+    augment = (AugmentConfig(gain_p=config.augment_gain_p, contact_loss_p=config.augment_contact_loss_p)
+               if config.augment else None)
     sampler = PairSampler(pooled, network, seed=config.seed, augment=augment, augment_scale=config.augment_scale,
                           focus_demos=focus_demos, focus_fraction=config.focus_fraction)
     step, best, history, best_state, elapsed, pretrained = 0, -math.inf, [], None, 0.0, 0

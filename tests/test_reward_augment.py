@@ -59,6 +59,23 @@ def test_gain_change_is_the_log_compressions_offset_with_clipping():
     assert AugmentConfig().gain_p == 0.0  # off by default: not one of the paper's transformations
 
 
+def test_contact_loss_blackens_one_edge_band_within_the_width_range():
+    image = np.full((16, 40), 100, np.uint8)
+    sides, widths = set(), []
+    for seed in range(60):
+        out = augment_image(image, np.random.default_rng(seed), _only(contact_loss_p=1.0, contact_loss_width=(0.1, 0.5)))
+        dark = (out == 0).all(axis=0)
+        width = int(dark.sum())
+        assert 4 <= width <= 20  # 0.1 and 0.5 of 40 columns
+        left = bool(dark[:width].all())
+        assert left or dark[40 - width:].all()  # contiguous from one edge
+        assert (out[:, ~dark] == 100).all()  # the rest untouched
+        sides.add(left)
+        widths.append(width)
+    assert sides == {True, False} and np.std(widths) > 2
+    assert AugmentConfig().contact_loss_p == 0.0  # off by default: not one of the paper's transformations
+
+
 def test_gamma_keeps_black_and_white_and_changes_midtones():
     image = np.array([[0, 128, 255]], np.uint8)
     outs = np.stack([augment_image(image, np.random.default_rng(s), _only(gamma_p=1.0)) for s in range(20)])

@@ -89,6 +89,28 @@ def test_mine_extra_images_join_every_mine_batch_and_the_log(demos, tmp_path, mo
             TrainConfig(method="mi-gpsr", **bad)
 
 
+def test_augmentation_probabilities_reach_the_sampler_and_are_validated(demos, tmp_path, monkeypatch):
+    import sonographer.models.datasets as datasets
+    from sonographer.errors import ConfigError
+
+    seen = []
+    original = datasets.augment_batch
+
+    def spy(frames, rng, config):
+        seen.append((config.gain_p, config.contact_loss_p))
+        return original(frames, rng, config)
+
+    monkeypatch.setattr(datasets, "augment_batch", spy)
+    config = TrainConfig(method="mi-gpsr", steps=2, batch_pairs=4, val_every=2, checkpoint_every=50,
+                         augment_gain_p=0.25, augment_contact_loss_p=0.75)
+    result = train_reward(demos[:2], demos[2:3], tmp_path / "m.pt", NET, config, show_progress=False)
+    assert seen and set(seen) == {(0.25, 0.75)}
+    assert result.checkpoint.train["augment_contact_loss_p"] == 0.75
+    for bad in ({"augment_contact_loss_p": 1.5}, {"augment_gain_p": -0.1}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            TrainConfig(method="mi-gpsr", **bad)
+
+
 def test_focus_fraction_draws_that_share_of_every_batch_within_the_focus_phantom(demos):
     from sonographer.errors import ConfigError, DataError
     from sonographer.models.datasets import PairSampler, focus_pair_indices, pool_demonstrations

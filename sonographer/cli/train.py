@@ -48,6 +48,9 @@ def register(subparsers) -> None:
     p.add_argument("--augment-gain", type=float, default=None, metavar="P",
                    help="also change the display gain by -24..+6 dB with probability P (not in the paper; "
                         "covers the unseen phantoms' 48 dB against 66 dB; default 0)")
+    p.add_argument("--augment-contact-loss", type=float, default=None, metavar="P",
+                   help="also blacken a band of 5-55%% of the columns at one image edge with probability P, as "
+                        "partial contact loss shows (not in the paper; default 0)")
     p.add_argument("--focus-phantom", default=None, metavar="NAME",
                    help="with several phantoms: draw --focus-fraction of every batch's pairs from this "
                         "phantom's demonstrations alone (e.g. the seen phantom beside randomized ones)")
@@ -112,6 +115,8 @@ def run_train(args) -> int:
     train_kwargs = {"method": args.method, "seed": args.seed, "device": args.device, "augment": not args.no_augment}
     if args.augment_gain is not None:
         train_kwargs["augment_gain_p"] = args.augment_gain
+    if args.augment_contact_loss is not None:
+        train_kwargs["augment_contact_loss_p"] = args.augment_contact_loss
     for name in ("steps", "pretrain_steps", "batch_pairs", "lr", "mine_extra", "mine_steps"):
         if getattr(args, name) is not None:
             train_kwargs[name] = getattr(args, name)
