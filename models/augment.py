@@ -71,17 +71,22 @@ def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
     return float(rng.uniform(bounds[0], bounds[1]))
 
 
+def blacken_edge_band(image: np.ndarray, band_cols: int, left: bool) -> np.ndarray:
+    """A copy of ``image`` (rows, cols) with its ``band_cols`` leftmost (``left``) or rightmost columns set
+    to 0: partial contact loss as the station shows it."""
+    out = np.array(image, copy=True)
+    if band_cols > 0:
+        if left:
+            out[:, :band_cols] = 0
+        else:
+            out[:, out.shape[1] - band_cols:] = 0
+    return out
+
+
 def _lose_contact(image: np.ndarray, rng: np.random.Generator, width: tuple[float, float]) -> np.ndarray:
-    """A copy of ``image`` (rows, cols) with a band of ``width`` (fraction of the columns, drawn uniformly)
-    at the left or right edge set to 0."""
     cols = image.shape[1]
     band = min(cols, max(1, int(round(_uniform(rng, width) * cols))))
-    out = image.copy()
-    if rng.random() < 0.5:
-        out[:, :band] = 0.0
-    else:
-        out[:, cols - band:] = 0.0
-    return out
+    return blacken_edge_band(image, band, left=bool(rng.random() < 0.5))
 
 
 def augment_image(image: np.ndarray, rng: np.random.Generator, config: AugmentConfig = AugmentConfig()

@@ -70,6 +70,26 @@ def evaluate_demonstrations(score: Callable[[np.ndarray], np.ndarray], demos: Se
     return {"demonstrations": results, "per_phantom": per_phantom, **_summary(results)}
 
 
+def last_frame_variants(score: Callable[[np.ndarray], np.ndarray], demos: Sequence,
+                        variants: Sequence[Callable[[np.ndarray], np.ndarray]]) -> dict:
+    """Each demonstration's last frame changed by every one of ``variants`` and scored.
+
+    Args:
+        score: reward of a uint8 stack (N, rows, cols) -> (N,).
+        demos: :class:`~sonographer.models.datasets.Demonstration` objects.
+        variants: functions of one uint8 image (rows, cols) returning an image of the same shape.
+
+    Returns:
+        ``{"demonstrations": [{"name", "rewards": [one per variant]}], "mean": [one per variant]}``.
+    """
+    rows = []
+    for demo in demos:
+        last = demo.frames[-1]
+        rewards = score(np.stack([variant(last) for variant in variants]))
+        rows.append({"name": demo.name, "rewards": [float(v) for v in rewards]})
+    return {"demonstrations": rows, "mean": np.mean([r["rewards"] for r in rows], axis=0).tolist()}
+
+
 def mean_and_sem(values: Sequence[float]) -> tuple[float, float]:
     """Mean and standard error of the mean of the finite values (NaN where there are none / fewer than two)."""
     v = np.asarray([x for x in values if np.isfinite(x)], float)

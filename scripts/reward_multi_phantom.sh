@@ -23,11 +23,17 @@
 # scripts/reward_validation_decision.py's; for the heart and the kidney both went to the new model, shipped as
 # models/checkpoints/mi_gpsr_<anatomy>_multi.pt (docs/reward.md, "Tenth session").
 #
+# Eleventh session, the vessel only: the same recipe plus the partial-contact-loss augmentation
+# (--augment-contact-loss 0.25), seeds 0-4 (ca25), ensembled and calibrated, against the shipped r12 on all
+# eleven vessel validation sets ($VAL, $VAL2 and three new ones in $VAL3: vessel_seen_val3,
+# vessel_random_46_48db, _47_48db; docs/reports/reward/eleventh/protocol.md).
+#
 # kidney_random_2 is not used: the station's safety stop latched in its first demonstration (the
 # expert's path ran over the block's edge), so the kidney uses random phantoms 0, 1, 3, 4, 5, 6.
 #
-# Usage: scripts/reward_multi_phantom.sh [SEEN_DEMOS] [FAN_DEMOS] [RANDOM_DEMOS] [OUT] [VAL] [VAL2]
-#        (defaults runs/demos_station runs/demos_fan runs/demos_rand runs/rand runs/demos_val runs/demos_val2); SEEN_DEMOS must hold
+# Usage: scripts/reward_multi_phantom.sh [SEEN_DEMOS] [FAN_DEMOS] [RANDOM_DEMOS] [OUT] [VAL] [VAL2] [VAL3]
+#        (defaults runs/demos_station runs/demos_fan runs/demos_rand runs/rand runs/demos_val runs/demos_val2
+#        runs/demos_val3); SEEN_DEMOS must hold
 #        the <anatomy>_seen, _seen_test and _unseen sets of scripts/reward_record_station.sh, FAN_DEMOS the
 #        fanned kidney_seen set of scripts/make_default_checkpoint.sh.  Sets already recorded are kept.
 # Cost on the 2-core machine: recording about 2 minutes per set, MI-GPSR about 8-15 minutes per model with
@@ -41,6 +47,7 @@ RAND=${3:-runs/demos_rand}
 OUT=${4:-runs/rand}
 VAL=${5:-runs/demos_val}
 VAL2=${6:-runs/demos_val2}
+VAL3=${7:-runs/demos_val3}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 FLAGS=(--select 6 --validation 1 --steps 6000 --image-size 64 64 --channels 8 16 32 32 --pool-rows
        --normalization standardize)
@@ -75,10 +82,15 @@ validate() {  # checkpoint stem [sets...]: evaluate on the validation sets that 
     fi
   done
 }
+validation_dir() {  # set name -> the folder of ${a}_<set> in $VAL, $VAL2 or $VAL3 that was recorded completely
+  local d
+  for d in "$VAL" "$VAL2" "$VAL3"; do [ -f "$d/${a}_$1/demos.json" ] && { echo "$d/${a}_$1"; return; }; done
+  return 0
+}
 decide() {  # candidate-pattern baseline-pattern report sets...: the pre-registered rule on the complete sets
   local candidate=$1 baseline=$2 report=$3 v complete=(); shift 3
   for v in "$@"; do  # a set whose recording stopped early has no demos.json and is skipped, as the protocol says
-    if [ -f "$VAL/${a}_$v/demos.json" ] || [ -f "$VAL2/${a}_$v/demos.json" ]; then complete+=("$v"); fi
+    if [ -n "$(validation_dir "$v")" ]; then complete+=("$v"); fi
   done
   python scripts/reward_validation_decision.py --sets "${complete[@]}" --candidate "$candidate" \
     --baseline "$baseline" --report "$report"
@@ -164,4 +176,23 @@ for a in vessel heart kidney; do
   decide "r12sh=$OUT/r12sh_mi-gpsr_$a.val2.{set}.json" "r12=$OUT/r12ens5_mi-gpsr_$a.val2.{set}.json" \
     "$OUT/decision_shift_$a.json" seen_val2 random_44_48db random_45_48db
 done
+
+# Eleventh session: the vessel's contact-loss augmentation (docs/reports/reward/eleventh/protocol.md).
+a=vessel
+dirs=("$SEEN/vessel_seen"); for k in 0 1 2 3 4 5 6 7 8 9 10 11; do dirs+=("$RAND/vessel_random_$k"); done
+record_set "$VAL3/vessel_seen_val3" vessel_seen 900
+for K in 46 47; do record_set "$VAL3/vessel_random_${K}_48db" "vessel_random_$K" $((900 + K)) --gain-db 48 || true; done
+for s in 0 1 2 3 4; do train "ca25s$s" mi-gpsr "$s" --augment-gain 0.5 --augment-contact-loss 0.25; done
+sonographer reward ensemble --models "$OUT"/ca25s{0,1,2,3,4}_mi-gpsr_vessel.pt --out "$OUT/ca25ens5_mi-gpsr_vessel.pt"
+evaluate_calibrated "$OUT/ca25ens5_mi-gpsr_vessel"
+sets11="seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
+        seen_val3 random_46_48db random_47_48db"
+for v in $sets11; do
+  d=$(validation_dir "$v"); [ -n "$d" ] || continue
+  for m in r12ens5 ca25ens5; do
+    sonographer reward evaluate --model "$OUT/${m}_mi-gpsr_vessel.cal.pt" --demos "$d" --report "$OUT/${m}_mi-gpsr_vessel.val11.$v.json"
+  done
+done
+decide "ca25=$OUT/ca25ens5_mi-gpsr_vessel.val11.{set}.json" "r12=$OUT/r12ens5_mi-gpsr_vessel.val11.{set}.json" \
+  "$OUT/decision_contact_loss_vessel.json" $sets11
 python scripts/reward_multi_table.py "$OUT"

@@ -14,9 +14,16 @@ Prints, per folder, the mean over its demonstrations for every shift.  Usage::
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 
 import numpy as np
+
+
+def _shifted(image: np.ndarray, rows: int) -> np.ndarray:
+    from sonographer.models.checkpoint import shift_rows
+
+    return shift_rows(image[None], rows)[0]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,8 +39,8 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     from sonographer.errors import SonographerError
-    from sonographer.models.checkpoint import shift_rows
     from sonographer.models.datasets import load_demonstrations
+    from sonographer.models.evaluation import last_frame_variants
     from sonographer.models.scoring import RewardScorer
     from sonographer.reporting import write_json_report
 
@@ -41,15 +48,9 @@ def main(argv: list[str] | None = None) -> int:
         scorer = RewardScorer.from_checkpoint(args.model)
         if max(abs(s) for s in args.shifts) >= scorer.image_shape[0]:
             raise SonographerError(f"--shifts must be smaller than the {scorer.image_shape[0]} image rows")
-        folders = []
-        for folder in args.demos:
-            rows = []
-            for demo in load_demonstrations([folder]):
-                last = demo.frames[-1][None]
-                rewards = scorer.score(np.concatenate([shift_rows(last, s) for s in args.shifts]))
-                rows.append({"name": demo.name, "rewards": [float(v) for v in rewards]})
-            folders.append({"demos": folder, "demonstrations": rows,
-                            "mean": np.mean([r["rewards"] for r in rows], axis=0).tolist()})
+        variants = [functools.partial(_shifted, rows=s) for s in args.shifts]
+        folders = [{"demos": folder, **last_frame_variants(scorer.score, load_demonstrations([folder]), variants)}
+                   for folder in args.demos]
     except SonographerError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
