@@ -26,7 +26,8 @@
 # Eleventh session, the vessel only: the same recipe plus the partial-contact-loss augmentation
 # (--augment-contact-loss 0.25), seeds 0-4 (ca25), ensembled and calibrated, against the shipped r12 on all
 # eleven vessel validation sets ($VAL, $VAL2 and three new ones in $VAL3: vessel_seen_val3,
-# vessel_random_46_48db, _47_48db; docs/reports/reward/eleventh/protocol.md).
+# vessel_random_46_48db, _47_48db; docs/reports/reward/eleventh/protocol.md).  r12 scored higher and
+# stayed (docs/reward.md, "Eleventh session").
 #
 # kidney_random_2 is not used: the station's safety stop latched in its first demonstration (the
 # expert's path ran over the block's edge), so the kidney uses random phantoms 0, 1, 3, 4, 5, 6.
