@@ -28,6 +28,19 @@ def load_script(name: str):
     return module
 
 
+def record_quick_demos(folder: Path, phantom: str, seed: int, **config) -> Path:
+    """Two short kinematic demonstrations of ``phantom`` (5 Hz, 0.4 s hold, 128 x 128) in ``folder``;
+    ``config`` overrides other :class:`~sonographer.demos.recording.RecordConfig` fields (e.g. off_target)."""
+    from sonographer.demos.expert import ExpertConfig
+    from sonographer.demos.recording import RecordConfig, record_demonstrations
+
+    record_demonstrations(RecordConfig(phantom, **{"count": 2, "seed": seed, "rows": 128, "cols": 128,
+                                                   "mode": "kinematic",
+                                                   "expert": ExpertConfig(rate_hz=5.0, hold_s=0.4), **config}),
+                          folder, show_progress=False)
+    return folder
+
+
 def _shared_data_candidates() -> list[Path]:
     """Where the shared test data may be: $SONOGRAPHER_SHARED_DATA, ``../shared/data`` beside the
     checkout, or the project's work folder ``/work/shared/data``."""

@@ -4,10 +4,8 @@ import json
 
 import numpy as np
 import pytest
-from conftest import load_script
+from conftest import load_script, record_quick_demos
 
-from sonographer.demos.expert import ExpertConfig
-from sonographer.demos.recording import RecordConfig, record_demonstrations
 from sonographer.models.augment import blacken_edge_band
 from sonographer.models.datasets import load_demonstrations
 from sonographer.models.scoring import RewardScorer, default_checkpoint
@@ -23,9 +21,7 @@ def test_blacken_edge_band_sets_exactly_that_many_edge_columns_to_zero():
 
 
 def test_width_zero_is_the_last_frame_reward_and_a_band_is_the_mean_of_both_edges(tmp_path, capsys):
-    config = RecordConfig("vessel_seen", count=2, seed=3, rows=128, cols=128, mode="kinematic",
-                          expert=ExpertConfig(rate_hz=5.0, hold_s=0.4))
-    record_demonstrations(config, tmp_path / "demos", show_progress=False)
+    record_quick_demos(tmp_path / "demos", "vessel_seen", 3)
     report = tmp_path / "bands.json"
     model = default_checkpoint("vessel")
     assert load_script("reward_contact_loss").main(["--model", str(model), "--demos", str(tmp_path / "demos"),

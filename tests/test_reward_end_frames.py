@@ -5,9 +5,8 @@ import json
 import numpy as np
 import pytest
 from conftest import load_script as load_conftest_script
+from conftest import record_quick_demos
 
-from sonographer.demos.expert import ExpertConfig
-from sonographer.demos.recording import RecordConfig, record_demonstrations
 from sonographer.models.scoring import default_checkpoint
 
 
@@ -18,9 +17,7 @@ def load_script():
 def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose(tmp_path, capsys):
     """In a kinematic recording the last frame is the simulator's image at the plan's end pose, so the two
     scores must agree: a wrong seed, expert or pose would make them differ."""
-    config = RecordConfig("kidney_seen", count=2, seed=7, off_target=(1,), rows=128, cols=128, mode="kinematic",
-                          expert=ExpertConfig(rate_hz=5.0, hold_s=0.4))
-    record_demonstrations(config, tmp_path / "demos", show_progress=False)
+    record_quick_demos(tmp_path / "demos", "kidney_seen", 7, off_target=(1,))
     report = tmp_path / "end.json"
     assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path / "demos"),
                                "--along-beam-mm", "-2", "0", "--speckle-seeds", "2", "--report", str(report)]) == 0

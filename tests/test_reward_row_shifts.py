@@ -4,18 +4,14 @@ import json
 
 import numpy as np
 import pytest
-from conftest import load_script
+from conftest import load_script, record_quick_demos
 
-from sonographer.demos.expert import ExpertConfig
-from sonographer.demos.recording import RecordConfig, record_demonstrations
 from sonographer.models.datasets import load_demonstrations
 from sonographer.models.scoring import RewardScorer, default_checkpoint
 
 
 def test_shift_zero_is_the_last_frame_reward_and_other_shifts_differ(tmp_path, capsys):
-    config = RecordConfig("kidney_seen", count=2, seed=3, rows=128, cols=128, mode="kinematic",
-                          expert=ExpertConfig(rate_hz=5.0, hold_s=0.4))
-    record_demonstrations(config, tmp_path / "demos", show_progress=False)
+    record_quick_demos(tmp_path / "demos", "kidney_seen", 3)
     report = tmp_path / "shifts.json"
     model = default_checkpoint("kidney")
     assert load_script("reward_row_shifts").main(["--model", str(model), "--demos", str(tmp_path / "demos"),
