@@ -1,0 +1,34 @@
+"""scripts/demo_frames_figure.py: a row of a demonstration's frames at chosen times."""
+
+import cv2
+import numpy as np
+from conftest import load_script, record_quick_demos
+
+
+def test_nearest_frames_by_time_and_from_the_end():
+    script = load_script("demo_frames_figure")
+    t = np.array([10.0, 10.2, 10.4, 10.6])  # timestamps need not start at 0
+    assert script.nearest_frames(t, [0.0, 0.25, 0.59, -1, -2]) == [0, 1, 3, 3, 2]
+
+
+def test_tiles_are_the_frames_enlarged_with_a_caption_strip():
+    script = load_script("demo_frames_figure")
+    frames = np.zeros((3, 4, 5), np.uint8)
+    frames[1] = 200
+    figure = script.frames_figure(frames, np.array([0.0, 0.1, 0.2]), [1, 0], scale=2)
+    assert figure.shape == (4 * 2 + 28, 2 * (5 * 2 + 8))
+    assert (figure[24:32, 4:14] == 200).all() and (figure[24:32, 22:32] == 0).all()
+
+
+def test_the_command_writes_a_png_and_refuses_bad_times(tmp_path, capsys):
+    folder = record_quick_demos(tmp_path / "demos", "vessel_seen", 3)
+    demo = sorted(folder.glob("*.igs.mha"))[0]
+    script = load_script("demo_frames_figure")
+    out = tmp_path / "row.png"
+    assert script.main(["--demo", str(demo), "--times", "0", "-1", "--out", str(out)]) == 0
+    image = cv2.imread(str(out), cv2.IMREAD_GRAYSCALE)
+    assert image.shape == (128 * 2 + 28, 2 * (128 * 2 + 8))
+    assert script.main(["--demo", str(demo), "--times", "-100000", "--out", str(tmp_path / "x.png")]) == 2
+    assert "counts frames from the end" in capsys.readouterr().err
+    assert script.main(["--demo", str(demo), "--times", "0", "--out", str(tmp_path / "x.jpg")]) == 2
+    assert not (tmp_path / "x.png").exists()
