@@ -83,6 +83,12 @@ def blacken_edge_band(image: np.ndarray, band_cols: int, left: bool) -> np.ndarr
     return out
 
 
+def black_columns(image: np.ndarray) -> int:
+    """Number of columns of ``image`` (rows, cols) whose every pixel is 0: the columns of the probe face
+    that have no contact (what :func:`blacken_edge_band` makes)."""
+    return int(np.count_nonzero(np.asarray(image).max(axis=0) == 0))
+
+
 def _lose_contact(image: np.ndarray, rng: np.random.Generator, width: tuple[float, float]) -> np.ndarray:
     cols = image.shape[1]
     band = min(cols, max(1, int(round(_uniform(rng, width) * cols))))

@@ -30,15 +30,16 @@ def frames_figure(frames: np.ndarray, timestamps_s: np.ndarray, indices: list[in
     times with a caption strip; a uint8 image (rows * scale + 28, len(indices) * (cols * scale + 8))."""
     import cv2
 
+    from sonographer.models.augment import black_columns
+
     elapsed = np.asarray(timestamps_s, float) - float(timestamps_s[0])
     tiles = []
     for i in indices:
         frame = frames[i]
         tile = cv2.resize(frame, (frame.shape[1] * scale, frame.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
         tile = cv2.copyMakeBorder(tile, 24, 4, 4, 4, cv2.BORDER_CONSTANT, value=255)
-        black = int(np.count_nonzero(frame.max(axis=0) == 0))
-        cv2.putText(tile, f"t={elapsed[i]:.1f}s, {black} black cols", (6, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                    0, 1)
+        caption = f"t={elapsed[i]:.1f}s, {black_columns(frame)} black cols"
+        cv2.putText(tile, caption, (6, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.45, 0, 1)
         tiles.append(tile)
     return np.hstack(tiles)
 

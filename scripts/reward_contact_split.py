@@ -18,16 +18,12 @@ import sys
 import numpy as np
 
 
-def black_columns(image: np.ndarray) -> int:
-    """Number of image columns (axis 1 of a (rows, cols) image) whose every pixel is 0."""
-    return int(np.count_nonzero(np.asarray(image).max(axis=0) == 0))
-
-
 def contact_split(report: dict, demos: dict, max_black_columns: int) -> dict:
     """Per demonstration of ``report`` (a reward evaluation report), the Spearman over all its evaluated
     frames and over those with at most ``max_black_columns`` black columns, and the fraction of frames with
     more; ``demos`` maps a demonstration's name to its :class:`~sonographer.models.datasets.Demonstration`."""
     from sonographer.errors import SonographerError
+    from sonographer.models.augment import black_columns
     from sonographer.models.evaluation import spearman
 
     rows = []

@@ -115,3 +115,13 @@ def test_probabilities_and_seeding():
     # P(no transformation) = 0.9^6 * 0.5 = 0.266.
     assert changed == pytest.approx(1 - 0.9**6 * 0.5, abs=0.07)
     assert a.dtype == np.uint8 and a.shape == images.shape
+
+
+def test_black_columns_counts_only_columns_that_are_zero_throughout():
+    from sonographer.models.augment import black_columns, blacken_edge_band
+
+    image = np.full((4, 6), 9, np.uint8)
+    image[:, :2] = 0
+    image[1:, 5] = 0  # one pixel of column 5 is not black: column 5 has contact
+    assert black_columns(image) == 2
+    assert black_columns(blacken_edge_band(np.full((4, 6), 9, np.uint8), 3, False)) == 3

@@ -10,13 +10,6 @@ from conftest import load_script, record_quick_demos
 from sonographer.errors import SonographerError
 
 
-def test_black_columns_counts_only_columns_that_are_zero_throughout():
-    image = np.full((4, 6), 9, np.uint8)
-    image[:, :2] = 0
-    image[1:, 5] = 0  # one pixel of column 5 is not black: column 5 has contact
-    assert load_script("reward_contact_split").black_columns(image) == 2
-
-
 def test_frames_with_contact_loss_are_left_out_of_the_second_spearman():
     """Five frames, reward rising with 1 - D except frame 1, which is dark at one edge and scored low: all
     frames give Spearman 0.9 (rank differences [1, -1, 0, 0, 0]: 1 - 6 * 2 / 120), the other four rank
