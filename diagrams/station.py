@@ -169,6 +169,7 @@ def _add_imaging(builder: DiagramBuilder, scenario: Scenario, phantom, X_WPh: np
                  meshcat=None) -> None:
     """Adds the B-mode synthesizer (systems/us_image_synthesizer.py) fed by the probe sensor."""
     from sonographer.geometry import ImageGeometry
+    from sonographer.imaging.bmode import BModeConfig
     from sonographer.imaging.presets import get_preset
     from sonographer.systems.us_image_synthesizer import UsImageSynthesizer
 
@@ -176,7 +177,8 @@ def _add_imaging(builder: DiagramBuilder, scenario: Scenario, phantom, X_WPh: np
     preset = get_preset(im.preset, im.gain_db if im.gain_db > 0 else None)
     geometry = ImageGeometry(depth_m=preset.depth_m, rows=im.rows, cols=im.cols)
     synth = builder.AddNamedSystem("us_image_synthesizer", UsImageSynthesizer(
-        phantom, RigidTransform(X_WPh), preset, geometry, period_s=im.period_s, seed=im.seed, meshcat=meshcat))
+        phantom, RigidTransform(X_WPh), preset, geometry, period_s=im.period_s, seed=im.seed, meshcat=meshcat,
+        bmode_config=BModeConfig(contact_tolerance_m=im.contact_tolerance_mm * 1e-3)))
     builder.Connect(sensor.GetOutputPort("X_WI"), synth.GetInputPort("X_WI"))
     builder.Connect(sensor.GetOutputPort("contact_force"), synth.GetInputPort("contact_force"))
     builder.ExportOutput(synth.GetOutputPort("bmode_image"), "bmode_image")

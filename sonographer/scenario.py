@@ -123,6 +123,9 @@ class ImagingConfig:
         period_s: image period, s (the paper's probe runs at 50 fps).
         gain_db: overrides the preset's gain when > 0, dB.
         seed: seed of the speckle.
+        contact_tolerance_mm: a scan line stays coupled while its element is at most this far above the
+            phantom's surface, mm (default 0.3: a film of gel on a stiff phantom; a few mm stands for
+            tissue that conforms to a tilted probe face; the B-mode model's ``contact_tolerance_m``).
     """
 
     enabled: bool = False
@@ -132,6 +135,7 @@ class ImagingConfig:
     period_s: float = 0.02
     gain_db: float = 0.0
     seed: int = 0
+    contact_tolerance_mm: float = 0.3
 
 
 @dataclass
@@ -265,6 +269,8 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> Scenario:
         raise bad("imaging.period_s", f"= {im.period_s} must be a positive number")
     if not math.isfinite(im.gain_db):
         raise bad("imaging.gain_db", "must be finite (0 keeps the preset's gain)")
+    if not (math.isfinite(im.contact_tolerance_mm) and 0 < im.contact_tolerance_mm <= 20):
+        raise bad("imaging.contact_tolerance_mm", f"= {im.contact_tolerance_mm} must be in (0, 20] mm")
     for key in ("publish_period_s", "force_arrow_scale_m_per_n"):
         value = getattr(v, key)
         if not (math.isfinite(value) and value > 0):

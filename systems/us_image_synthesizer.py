@@ -13,7 +13,7 @@ from pydrake.systems.framework import LeafSystem
 
 from sonographer.errors import SonographerError
 from sonographer.geometry import ImageGeometry
-from sonographer.imaging.bmode import BModeSimulator
+from sonographer.imaging.bmode import BModeConfig, BModeSimulator
 from sonographer.imaging.phantoms import Phantom
 from sonographer.imaging.presets import Preset
 
@@ -55,16 +55,20 @@ class UsImageSynthesizer(LeafSystem):
         meshcat_path: Meshcat path of the image quad.
         display_period_s: how often the Meshcat texture is refreshed, s.
         video_path: an .mp4 file to write every image to, or None.
+        bmode_config: numerical settings of the B-mode model (e.g. its contact tolerance); default
+            :class:`~sonographer.imaging.bmode.BModeConfig`'s.
     """
 
     def __init__(self, phantom: Phantom | str, X_WPh: RigidTransform, preset: Preset | str = "vascular",
                  geometry: ImageGeometry | None = None, period_s: float = 0.02, seed: int = 0,
                  gain_db: float | None = None, meshcat=None, meshcat_path: str = "/imaging/bmode",
-                 display_period_s: float = 0.1, video_path: str | Path | None = None) -> None:
+                 display_period_s: float = 0.1, video_path: str | Path | None = None,
+                 bmode_config: BModeConfig | None = None) -> None:
         super().__init__()
         if not period_s > 0:
             raise SonographerError(f"image period_s must be positive, got {period_s}")
-        self._sim = BModeSimulator(phantom, preset, geometry=geometry, seed=seed, gain_db=gain_db)
+        self._sim = BModeSimulator(phantom, preset, geometry=geometry, seed=seed, gain_db=gain_db,
+                                   config=bmode_config if bmode_config is not None else BModeConfig())
         self._X_PhW = RigidTransform(X_WPh).inverse().GetAsMatrix4()
         g = self._sim.geometry
         self._X_IImage = g.X_IImage()

@@ -68,6 +68,21 @@ def test_off_phantom_pose_gives_the_blank_image_not_an_error():
     assert syn.GetOutputPort("bmode_image").Eval(ctx).max() <= 1 and syn.n_off_phantom == 1
 
 
+def test_a_larger_contact_tolerance_couples_a_lifted_probe():
+    """1 mm above the surface the default 0.3 mm tolerance gives the blank image, a 2 mm one an image."""
+    from sonographer.imaging.bmode import BModeConfig
+
+    X_WI = target_X_WI()
+    X_WI[:3, 3] -= 0.001 * X_WI[:3, 2]  # 1 mm back along the beam axis z_I: above the surface
+    images = []
+    for config in (None, BModeConfig(contact_tolerance_m=0.002)):
+        diagram, syn = build(X_WI, bmode_config=config)
+        sim = Simulator(diagram)
+        sim.Initialize()
+        images.append(syn.GetOutputPort("bmode_image").Eval(syn.GetMyContextFromRoot(sim.get_context())))
+    assert images[0].max() <= 1 and images[1].mean() > 20
+
+
 def test_video_has_one_frame_per_image(tmp_path):
     import cv2
 

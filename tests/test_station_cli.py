@@ -65,6 +65,7 @@ def test_unknown_phantom_is_a_one_line_error(capsys, tmp_path):
     ("visualization: {publish_period_s: .nan}\n", "visualization.publish_period_s"),
     ("visualization: {force_arrow_scale_m_per_n: 0}\n", "visualization.force_arrow_scale_m_per_n"),
     ("imaging: {seed: -1}\n", "imaging.seed"),
+    ("imaging: {contact_tolerance_mm: 0}\n", "imaging.contact_tolerance_mm"),
 ])
 def test_non_finite_or_zero_scenario_values_are_one_line_errors(capsys, tmp_path, text, key):
     bad = tmp_path / "bad.yaml"

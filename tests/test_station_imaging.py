@@ -43,3 +43,16 @@ def test_imaging_ports_give_an_image_on_the_probe_plane():
     # one column and one row step are dx along x_I and dz along z_I
     p11 = np.linalg.inv(X_WI_meas) @ X_WImage @ np.array([1.0, 1.0, 0.0, 1.0])
     np.testing.assert_allclose(p11[:3] - p_I[:3], [dx, 0.0, dz], atol=1e-9)
+
+
+def test_the_scenario_sets_the_synthesizers_contact_tolerance():
+    from sonographer.diagrams.station import MakeAcquisitionStation
+
+    scenario = load_scenario()
+    scenario.imaging.enabled = True
+    scenario.imaging.rows, scenario.imaging.cols = 16, 16
+    assert scenario.imaging.contact_tolerance_mm == 0.3  # the B-mode model's default, in mm
+    scenario.imaging.contact_tolerance_mm = 2.5
+    station = MakeAcquisitionStation(scenario)
+    synthesizer = station.GetSubsystemByName("us_image_synthesizer")
+    assert synthesizer.simulator.config.contact_tolerance_m == pytest.approx(0.0025)

@@ -1,0 +1,27 @@
+# The built-in default scenario with a softer acoustic coupling (imaging.contact_tolerance_mm 3: a scan line
+# stays coupled up to 3 mm above the surface, as tissue that conforms to a tilted probe face would keep it).
+# Used by the twelfth session's counterfactual recordings (docs/reward.md, "Eleventh session").
+# Every field is documented in sonographer/scenario.py; omitted fields keep their defaults.
+random_seed: 0
+plant:
+  time_step: 0.002
+  discrete_contact_approximation: sap
+  contact_model: hydroelastic_with_fallback
+phantom:
+  name: vessel_seen
+  x_mm: 550
+  y_mm: 0
+  yaw_deg: 0
+probe_mount:
+  yaw_deg: 135
+controller:
+  translational_stiffness: 1000
+  rotational_stiffness: 20
+  safety_force_limit_n: 25
+imaging:
+  enabled: false
+  preset: vascular
+  contact_tolerance_mm: 3.0
+visualization:
+  publish_period_s: 0.04
+  show_contact_forces: true
