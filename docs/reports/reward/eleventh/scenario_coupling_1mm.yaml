@@ -1,6 +1,6 @@
 # The built-in default scenario with a softer acoustic coupling (imaging.contact_tolerance_mm 1: a scan line
 # stays coupled up to 1 mm above the surface, as tissue that conforms to a tilted probe face would keep it).
-# Used by the twelfth session's counterfactual recordings (docs/reward.md, "Eleventh session").
+# Used by the twelfth session's counterfactual recordings (docs/reward.md, "Twelfth session").
 # Every field is documented in sonographer/scenario.py; omitted fields keep their defaults.
 random_seed: 0
 plant:
