@@ -62,6 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.scale < 1:
             raise SonographerError(f"--scale must be >= 1, got {args.scale}")
+        if any(t < 0 and t != int(t) for t in args.times):
+            raise SonographerError(f"--times {args.times}: a negative time counts whole frames from the end "
+                                   "(-1: the last); give a whole number")
         out = check_output_path(args.out, [args.demo])
         if out.suffix.lower() != ".png":
             raise SonographerError(f"--out must be a .png path, got {args.out}")

@@ -75,11 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     except SonographerError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    for row in result["demonstrations"]:
-        print(f"{row['name']:28s} Spearman {row['spearman']:.3f}, full-contact frames only "
+    for name, row in [(r["name"], r) for r in result["demonstrations"]] + [("mean", result)]:
+        print(f"{name:28s} Spearman {row['spearman']:.3f}, full-contact frames only "
               f"{row['spearman_full_contact']:.3f} ({100 * row['contact_loss_fraction']:.0f} % contact loss)")
-    print(f"{'mean':28s} Spearman {result['spearman']:.3f}, full-contact frames only "
-          f"{result['spearman_full_contact']:.3f} ({100 * result['contact_loss_fraction']:.0f} % contact loss)")
     if args.out:
         write_json_report(args.out, {"report": args.report, "demos": list(args.demos), **result})
     return 0

@@ -31,4 +31,6 @@ def test_the_command_writes_a_png_and_refuses_bad_times(tmp_path, capsys):
     assert script.main(["--demo", str(demo), "--times", "-100000", "--out", str(tmp_path / "x.png")]) == 2
     assert "counts frames from the end" in capsys.readouterr().err
     assert script.main(["--demo", str(demo), "--times", "0", "--out", str(tmp_path / "x.jpg")]) == 2
+    assert script.main(["--demo", str(demo), "--times", "-1.5", "--out", str(tmp_path / "x.png")]) == 2
+    assert "give a whole number" in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
