@@ -10,6 +10,8 @@
 #   sonographer demos record --phantom vessel_seen --count 3 --seed 200 --rows 128 --cols 128 --station --out runs/demos_station/vessel_seen_test
 #   sonographer demos record --phantom vessel_unseen --count 3 --seed 100 --gain-db 48 --rows 128 --cols 128 --station --out runs/demos_station/vessel_unseen
 #   (heart: seeds 1, 201, 101; kidney: seeds 2, 202, 102)
+#   (each with --scenario docs/reports/reward/thirteenth/scenario_coupling_0p3mm.yaml: the 0.3 mm coupling
+#   of every shipped model's training data; the default since the thirteenth session is 3 mm)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi

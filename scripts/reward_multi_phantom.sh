@@ -39,6 +39,9 @@
 #        fanned kidney_seen set of scripts/make_default_checkpoint.sh.  Sets already recorded are kept.
 # Cost on the 2-core machine: recording about 2 minutes per set, MI-GPSR about 8-15 minutes per model with
 # two trainings side by side.
+# Recordings use the dry 0.3 mm acoustic coupling with which every shipped model was trained
+# (REWARD_SCENARIO, default docs/reports/reward/thirteenth/scenario_coupling_0p3mm.yaml; set it empty to
+# record with the current default scenario, 3 mm gel coupling since the thirteenth session).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi
@@ -50,6 +53,8 @@ VAL=${5:-runs/demos_val}
 VAL2=${6:-runs/demos_val2}
 VAL3=${7:-runs/demos_val3}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+SCENARIO_FLAGS=(); REWARD_SCENARIO=${REWARD_SCENARIO-docs/reports/reward/thirteenth/scenario_coupling_0p3mm.yaml}
+[ -n "$REWARD_SCENARIO" ] && SCENARIO_FLAGS=(--scenario "$REWARD_SCENARIO")
 FLAGS=(--select 6 --validation 1 --steps 6000 --image-size 64 64 --channels 8 16 32 32 --pool-rows
        --normalization standardize)
 mkdir -p "$OUT"
@@ -58,14 +63,14 @@ record() {  # anatomy k seed [extra flags]
   local a=$1 k=$2 seed=$3; shift 3
   if ! ls "$RAND/${a}_random_$k"/*.igs.mha >/dev/null 2>&1; then
     sonographer demos record --phantom "${a}_random_$k" --count 8 --seed "$seed" --rows 128 --cols 128 \
-      --station "$@" --out "$RAND/${a}_random_$k"
+      --station "${SCENARIO_FLAGS[@]}" "$@" --out "$RAND/${a}_random_$k"
   fi
 }
 
 record_set() {  # out phantom seed [flags]: 3 validation demonstrations, unless already recorded
   local out=$1 phantom=$2 seed=$3; shift 3
   [ -d "$out" ] || sonographer demos record --phantom "$phantom" --count 3 --seed "$seed" --rows 128 --cols 128 \
-    --station --out "$out" "$@"
+    --station "${SCENARIO_FLAGS[@]}" --out "$out" "$@"
 }
 record_validation() {  # anatomy index: the ninth session's validation sets (never trained on)
   local a=$1 i=$2 K

@@ -124,8 +124,9 @@ class ImagingConfig:
         gain_db: overrides the preset's gain when > 0, dB.
         seed: seed of the speckle.
         contact_tolerance_mm: a scan line stays coupled while its element is at most this far above the
-            phantom's surface, mm (default 0.3: a film of gel on a stiff phantom; a few mm stands for
-            tissue that conforms to a tilted probe face; the B-mode model's ``contact_tolerance_m``).
+            phantom's surface, mm (default 3: couplant gel bridging a gap of a few mm under a tilted face;
+            0.3, the default until the thirteenth session, is a dry contact on a stiff block; the B-mode
+            model's ``contact_tolerance_m``).
     """
 
     enabled: bool = False
@@ -135,7 +136,7 @@ class ImagingConfig:
     period_s: float = 0.02
     gain_db: float = 0.0
     seed: int = 0
-    contact_tolerance_mm: float = 0.3
+    contact_tolerance_mm: float = 3.0
 
 
 @dataclass

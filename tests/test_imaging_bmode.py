@@ -126,17 +126,18 @@ def test_in_plane_translation_shows_the_same_speckle_shifted():
 
 def test_no_signal_without_acoustic_contact(vessel_sim):
     blank_level = vessel_sim.compress_intensity(vessel_sim._noise2).mean()
-    lifted = vessel_sim.image(probe_pose_from_vector(0.0, 0.0, 0.002), 5.0)
+    lifted = vessel_sim.image(probe_pose_from_vector(0.0, 0.0, 0.005), 5.0)  # above the 3 mm gel bridge
     no_force = vessel_sim.image(probe_pose_from_vector(0.0, 0.0, 0.0), 0.0)
     assert lifted.mean() == pytest.approx(blank_level) and no_force.mean() == pytest.approx(blank_level)
     assert blank_level < 1.0
-    # Tilted about the short axis by 3 deg: the lifted end (more than 0.3 mm up) is dark.
-    X = probe_pose_from_vector(0.0, 0.03, 0.0, 0.0, np.deg2rad(3.0), 0.0)
+    # Tilted about the short axis by 20 deg: the end lifted more than the 3 mm gel bridge is dark.
+    assert vessel_sim.config.contact_tolerance_m == pytest.approx(3e-3)
+    X = probe_pose_from_vector(0.0, 0.03, 0.0, 0.0, np.deg2rad(20.0), 0.0)
     image = vessel_sim.image(X, 5.0)
     g = vessel_sim.geometry
     x = (np.arange(g.cols) + 0.5) * g.dx - g.width_m / 2
     height = X[2, 3] + x * X[2, 0]
-    touching = height <= 0.3e-3
+    touching = height <= 3e-3
     assert 0.2 < touching.mean() < 0.8
     assert image[:, touching].mean() > 60 and image[:, ~touching].mean() < 1.0
 

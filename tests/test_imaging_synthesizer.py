@@ -68,14 +68,14 @@ def test_off_phantom_pose_gives_the_blank_image_not_an_error():
     assert syn.GetOutputPort("bmode_image").Eval(ctx).max() <= 1 and syn.n_off_phantom == 1
 
 
-def test_a_larger_contact_tolerance_couples_a_lifted_probe():
-    """1 mm above the surface the default 0.3 mm tolerance gives the blank image, a 2 mm one an image."""
+def test_the_default_gel_coupling_images_a_lifted_probe_a_dry_one_does_not():
+    """1 mm above the surface the default 3 mm (gel) tolerance gives an image, a dry 0.3 mm one the blank."""
     from sonographer.imaging.bmode import BModeConfig
 
     X_WI = target_X_WI()
     X_WI[:3, 3] -= 0.001 * X_WI[:3, 2]  # 1 mm back along the beam axis z_I: above the surface
     images = []
-    for config in (None, BModeConfig(contact_tolerance_m=0.002)):
+    for config in (BModeConfig(contact_tolerance_m=0.3e-3), None):
         diagram, syn = build(X_WI, bmode_config=config)
         sim = Simulator(diagram)
         sim.Initialize()

@@ -20,16 +20,16 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
     record_quick_demos(tmp_path / "demos", "kidney_seen", 7, off_target=(1,))
     report = tmp_path / "end.json"
     assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path / "demos"),
-                               "--along-beam-mm", "-2", "0", "--speckle-seeds", "2", "--report", str(report)]) == 0
+                               "--along-beam-mm", "-5", "0", "--speckle-seeds", "2", "--report", str(report)]) == 0
     rows = json.loads(report.read_text())["demonstrations"]
     assert [r["name"] for r in rows] == ["kidney_seen_00", "kidney_seen_01"]
     for r in rows:
         assert r["station_last"] == pytest.approx(r["kinematic_end"], abs=1e-6)
         assert r["at_recorded"] == pytest.approx(r["station_last"], abs=1e-6)  # the recorded pose re-rendered
-        assert r["along_beam"]["offsets_mm"] == [-2.0, 0.0]
+        assert r["along_beam"]["offsets_mm"] == [-5.0, 0.0]
         assert r["along_beam"]["rewards"][1] == pytest.approx(r["at_recorded"], abs=1e-6)
-    # 2 mm up, the face is lifted 1 mm off the surface (recorded 1 mm pressed): no contact, a dark image,
-    # which scores below the on-target end frame
+    # 5 mm up, the face is lifted 4 mm off the surface (recorded 1 mm pressed), beyond the 3 mm gel
+    # bridge: no contact, a dark image, which scores below the on-target end frame
     assert rows[0]["along_beam"]["rewards"][0] < rows[0]["at_recorded"] - 0.3
     assert rows[0]["kinematic_standard"] == rows[1]["kinematic_standard"]
     speckle = rows[0]["other_speckle"]

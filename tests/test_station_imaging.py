@@ -47,11 +47,13 @@ def test_imaging_ports_give_an_image_on_the_probe_plane():
 
 def test_the_scenario_sets_the_synthesizers_contact_tolerance():
     from sonographer.diagrams.station import MakeAcquisitionStation
+    from sonographer.imaging.bmode import BModeConfig
 
     scenario = load_scenario()
     scenario.imaging.enabled = True
     scenario.imaging.rows, scenario.imaging.cols = 16, 16
-    assert scenario.imaging.contact_tolerance_mm == 0.3  # the B-mode model's default, in mm
+    assert scenario.imaging.contact_tolerance_mm == 3.0  # the gel-coupled default, in mm ...
+    assert BModeConfig().contact_tolerance_m == pytest.approx(3e-3)  # ... equal to the B-mode model's
     scenario.imaging.contact_tolerance_mm = 2.5
     station = MakeAcquisitionStation(scenario)
     synthesizer = station.GetSubsystemByName("us_image_synthesizer")

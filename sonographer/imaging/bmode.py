@@ -63,7 +63,9 @@ class BModeConfig:
         tile_shape: (nz, ny, nx) voxels of the periodic scatterer tile (powers of two).
         tile_spacing_m: (hz, hy, hx) voxel size of the tile, metres.
         contact_tolerance_m: a scan line is coupled while its element is at most this far above the
-            surface (a film of gel), metres.
+            surface, metres (default 3 mm: couplant gel bridges a gap of a few millimetres, so a face
+            tilted in plane by up to about 9 degrees about its centre stays coupled; 0.3 mm, the default
+            until the thirteenth session, is a dry contact on a stiff block).
         full_coupling_force_N: contact force at which coupling is complete, N (linear below).
         compression_length_m: decay length L of the tissue displacement under a pressing probe, m.
         max_penetration_m: deepest allowed face penetration below the surface, metres.
@@ -80,7 +82,7 @@ class BModeConfig:
     elevation_step_sigmas: float = 1.5
     tile_shape: tuple[int, int, int] = (128, 64, 64)
     tile_spacing_m: tuple[float, float, float] = (30e-6, 75e-6, 75e-6)
-    contact_tolerance_m: float = 0.3e-3
+    contact_tolerance_m: float = 3.0e-3
     full_coupling_force_N: float = 0.5
     compression_length_m: float = 0.015
     max_penetration_m: float = 0.012
