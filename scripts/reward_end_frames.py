@@ -25,7 +25,9 @@ expert's final scatter.  ``at_recorded`` tells the two station causes apart: if 
 shows how much the score depends on how deep the probe sits.  For station recordings (poses in W) the
 recorded last pose is also compared with the planned one (``station_vs_plan_mm``: the offset in the
 planned image frame I, x along the probe, z along the beam; ``station_vs_plan_deg``: the angle between
-them), i.e. how far the robot ended from the plan.  Usage::
+them), i.e. how far the robot ended from the plan.  ``plan_vs_standard_mm`` / ``_deg`` compare the plan's
+final pose with the standard pose the same way (offset in the standard image frame; angle): the expert's
+final scatter.  Usage::
 
     python scripts/reward_end_frames.py --model models/checkpoints/mi_gpsr_kidney_multi.pt \
         --demos runs/demos_station/kidney_unseen [--along-beam-mm -0.5 0.5 1] [--speckle-seeds 5] [--report PATH]
@@ -48,6 +50,11 @@ def pose_offset(X_PhI_planned: np.ndarray, X_WPh: np.ndarray, X_WI_recorded: np.
     X_IplanIrec = np.linalg.inv(X_PhI_planned) @ np.linalg.inv(X_WPh) @ X_WI_recorded
     cos = (np.trace(X_IplanIrec[:3, :3]) - 1.0) / 2.0
     return (X_IplanIrec[:3, 3] * 1e3).tolist(), float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+def offset_text(offset_mm: list[float], angle_deg: float) -> str:
+    """``+x.xx, +y.yy, +z.zz; a.aa``: a pose offset (mm) and angle (deg) as the table prints them."""
+    return ", ".join(f"{v:+.2f}" for v in offset_mm) + f"; {angle_deg:.2f}"
 
 
 def moved_along_beam(X_PhI: np.ndarray, offset_m: float) -> np.ndarray:
@@ -99,8 +106,8 @@ def main(argv: list[str] | None = None) -> int:
         simulator = BModeSimulator(phantom, preset, geometry=geometry, seed=0)
         other_speckle = [BModeSimulator(phantom, preset, geometry=geometry, seed=seed)
                          for seed in range(1, args.speckle_seeds + 1)]
-        standard = simulator.image(lowered_to_contact(phantom.target_pose_Ph(), config.press_depth_m),
-                                   float(config.expert.contact_force_N))
+        X_PhI_standard = lowered_to_contact(phantom.target_pose_Ph(), config.press_depth_m)
+        standard = simulator.image(X_PhI_standard, float(config.expert.contact_force_N))
         X_WPh = None
         if config.mode == "station":  # Drake only here: a kinematic recording's poses are in Ph already
             from sonographer.demos.station_recording import station_scenario
@@ -118,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
             r = scorer.score(np.stack([demos[name].frames[-1], end, standard]))
             row = {"name": name, "station_last": float(r[0]), "kinematic_end": float(r[1]),
                    "kinematic_standard": float(r[2])}
+            row["plan_vs_standard_mm"], row["plan_vs_standard_deg"] = pose_offset(X_PhI_standard, np.eye(4),
+                                                                                  X_PhI_end)
             X_PhI_recorded = demos[name].X_RefI[-1]
             if X_WPh is not None:
                 row["station_vs_plan_mm"], row["station_vs_plan_deg"] = pose_offset(X_PhI_end, X_WPh,
@@ -144,11 +153,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(f"{'demonstration':24s} {'station last':>12s} {'kinematic end':>14s} {'kinematic standard':>19s}"
           f" {'at recorded':>12s}   along the beam ({', '.join(f'{v:+g}' for v in args.along_beam_mm)} mm)"
-          "   last pose - planned (x, y, z mm; deg)")
+          "   plan - standard (x, y, z mm; deg)   last pose - planned (x, y, z mm; deg)")
     for row in rows:
-        pose = ""
+        pose = "   " + offset_text(row["plan_vs_standard_mm"], row["plan_vs_standard_deg"])
         if "station_vs_plan_mm" in row:
-            pose = "   " + ", ".join(f"{v:+.2f}" for v in row["station_vs_plan_mm"]) + f"; {row['station_vs_plan_deg']:.2f}"
+            pose += "   " + offset_text(row["station_vs_plan_mm"], row["station_vs_plan_deg"])
         along = " ".join(f"{v:.3f}" for v in row["along_beam"]["rewards"])
         speckle = ""
         if "other_speckle" in row:

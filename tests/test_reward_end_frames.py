@@ -39,6 +39,9 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
     assert rows[1]["kinematic_end"] < rows[0]["kinematic_end"]  # the planted off-target end scores lower
     assert "kidney_seen_01" in capsys.readouterr().out
     assert "station_vs_plan_mm" not in rows[0]  # kinematic poses are the plan's own
+    # the planted off-target demonstration's plan ends far from the standard pose, the normal one near it
+    assert np.linalg.norm(rows[1]["plan_vs_standard_mm"]) > 5 * np.linalg.norm(rows[0]["plan_vs_standard_mm"])
+    assert np.linalg.norm(rows[0]["plan_vs_standard_mm"]) < 3.0 and rows[0]["plan_vs_standard_deg"] < 5.0
 
 
 def test_pose_offset_hand_computed():
