@@ -13,6 +13,9 @@ these images are scored with a reward checkpoint:
   station);
 - ``along_beam``: the simulator's images at the recorded last pose moved along its beam axis z_I by each of
   ``--along-beam-mm`` (positive: pressed deeper), scored (``offsets_mm``, ``rewards``);
+- ``standard_across_plane`` (with ``--across-plane-mm``, once per folder): the standard pose moved out of
+  its plane along y_I by each offset, scored calibrated and raw (how sharply the reward falls off
+  either side of the standard plane);
 - ``other_speckle`` (with ``--speckle-seeds N``): the image at the recorded last pose from simulators with
   seeds 1..N, i.e. the same pose and anatomy with other scatterer realizations (``seeds``, ``rewards``,
   their ``mean`` and ``std``): how much of the score is speckle.
@@ -30,7 +33,8 @@ final pose with the standard pose the same way (offset in the standard image fra
 final scatter.  Usage::
 
     python scripts/reward_end_frames.py --model models/checkpoints/mi_gpsr_kidney_multi.pt \
-        --demos runs/demos_station/kidney_unseen [--along-beam-mm -0.5 0.5 1] [--speckle-seeds 5] [--report PATH]
+        --demos runs/demos_station/kidney_unseen [--along-beam-mm -0.5 0.5 1] [--across-plane-mm -1 1]
+        [--speckle-seeds 5] [--report PATH]
 """
 
 from __future__ import annotations
@@ -57,11 +61,16 @@ def offset_text(offset_mm: list[float], angle_deg: float) -> str:
     return ", ".join(f"{v:+.2f}" for v in offset_mm) + f"; {angle_deg:.2f}"
 
 
+def moved_along_axis(X_PhI: np.ndarray, axis: int, offset_m: float) -> np.ndarray:
+    """``X_PhI`` (4, 4) translated by ``offset_m`` along its own axis ``axis`` (0 x_I, 1 y_I, 2 z_I)."""
+    X = np.array(X_PhI, dtype=float, copy=True)
+    X[:3, 3] += X[:3, axis] * float(offset_m)
+    return X
+
+
 def moved_along_beam(X_PhI: np.ndarray, offset_m: float) -> np.ndarray:
     """``X_PhI`` (4, 4) translated by ``offset_m`` along its own beam axis z_I (positive: deeper)."""
-    X = np.array(X_PhI, dtype=float, copy=True)
-    X[:3, 3] += X[:3, 2] * float(offset_m)
-    return X
+    return moved_along_axis(X_PhI, 2, offset_m)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,12 +80,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--along-beam-mm", type=float, nargs="+", default=[-0.5, 0.5, 1.0],
                         metavar="MM", help="offsets along the beam of the recorded last pose to score, mm "
                         "(positive: deeper; default -0.5 0.5 1)")
+    parser.add_argument("--across-plane-mm", type=float, nargs="+", default=[], metavar="MM",
+                        help="also score the standard pose moved out of its plane (along y_I) by each offset, mm "
+                        "(raw and calibrated; default none)")
     parser.add_argument("--speckle-seeds", type=int, default=0, metavar="N",
                         help="also score the recorded last pose with N other scatterer realizations (default 0)")
     parser.add_argument("--report", help="JSON report path")
     args = parser.parse_args(argv)
-    if not all(np.isfinite(args.along_beam_mm)) or max(abs(v) for v in args.along_beam_mm) > 20.0:
-        parser.error("--along-beam-mm: offsets must be finite and within +-20 mm")
+    for flag, offsets in (("--along-beam-mm", args.along_beam_mm), ("--across-plane-mm", args.across_plane_mm)):
+        if not all(np.isfinite(offsets)) or max((abs(v) for v in offsets), default=0.0) > 20.0:
+            parser.error(f"{flag}: offsets must be finite and within +-20 mm")
     if args.speckle_seeds < 0:
         parser.error(f"--speckle-seeds must be >= 0, got {args.speckle_seeds}")
 
@@ -108,6 +121,13 @@ def main(argv: list[str] | None = None) -> int:
                          for seed in range(1, args.speckle_seeds + 1)]
         X_PhI_standard = lowered_to_contact(phantom.target_pose_Ph(), config.press_depth_m)
         standard = simulator.image(X_PhI_standard, float(config.expert.contact_force_N))
+        across_plane = None
+        if args.across_plane_mm:
+            images = np.stack([simulator.image(moved_along_axis(X_PhI_standard, 1, mm * 1e-3),
+                                               float(config.expert.contact_force_N)) for mm in args.across_plane_mm])
+            across_plane = {"offsets_mm": list(args.across_plane_mm),
+                            "rewards": [float(v) for v in scorer.score(images)],
+                            "raw_rewards": [float(v) for v in scorer.raw_score(images)]}
         X_WPh = None
         if config.mode == "station":  # Drake only here: a kinematic recording's poses are in Ph already
             from sonographer.demos.station_recording import station_scenario
@@ -164,8 +184,15 @@ def main(argv: list[str] | None = None) -> int:
             speckle = f"   other speckle {row['other_speckle']['mean']:.3f} +- {row['other_speckle']['std']:.3f} (sd)"
         print(f"{row['name']:24s} {row['station_last']:12.3f} {row['kinematic_end']:14.3f} "
               f"{row['kinematic_standard']:19.3f} {row['at_recorded']:12.3f}   {along}{pose}{speckle}")
+    if across_plane is not None:
+        print("standard pose moved out of plane (y_I mm: calibrated / raw): " + " ".join(
+            f"{mm:+g}: {r:.3f} / {raw:.3f}" for mm, r, raw in
+            zip(across_plane["offsets_mm"], across_plane["rewards"], across_plane["raw_rewards"])))
     if args.report:
-        write_json_report(args.report, {"model": args.model, "demos": args.demos, "demonstrations": rows})
+        report = {"model": args.model, "demos": args.demos, "demonstrations": rows}
+        if across_plane is not None:
+            report["standard_across_plane"] = across_plane
+        write_json_report(args.report, report)
     return 0
 
 

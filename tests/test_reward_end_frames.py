@@ -20,7 +20,8 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
     record_quick_demos(tmp_path / "demos", "kidney_seen", 7, off_target=(1,))
     report = tmp_path / "end.json"
     assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path / "demos"),
-                               "--along-beam-mm", "-5", "0", "--speckle-seeds", "2", "--report", str(report)]) == 0
+                               "--along-beam-mm", "-5", "0", "--speckle-seeds", "2", "--across-plane-mm", "0", "15",
+                               "--report", str(report)]) == 0
     rows = json.loads(report.read_text())["demonstrations"]
     assert [r["name"] for r in rows] == ["kidney_seen_00", "kidney_seen_01"]
     for r in rows:
@@ -39,6 +40,11 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
     assert rows[1]["kinematic_end"] < rows[0]["kinematic_end"]  # the planted off-target end scores lower
     assert "kidney_seen_01" in capsys.readouterr().out
     assert "station_vs_plan_mm" not in rows[0]  # kinematic poses are the plan's own
+    across = json.loads(report.read_text())["standard_across_plane"]
+    assert across["offsets_mm"] == [0.0, 15.0]
+    assert across["rewards"][0] == pytest.approx(rows[0]["kinematic_standard"], abs=1e-6)  # the same image
+    assert across["rewards"][1] < across["rewards"][0] - 0.1  # 15 mm out of plane: beside the kidney
+    assert all(0.0 <= v <= 1.0 for v in across["raw_rewards"])
     # the planted off-target demonstration's plan ends far from the standard pose, the normal one near it
     assert np.linalg.norm(rows[1]["plan_vs_standard_mm"]) > 5 * np.linalg.norm(rows[0]["plan_vs_standard_mm"])
     assert np.linalg.norm(rows[0]["plan_vs_standard_mm"]) < 3.0 and rows[0]["plan_vs_standard_deg"] < 5.0
@@ -56,6 +62,13 @@ def test_pose_offset_hand_computed():
     assert angle_deg == pytest.approx(2.0)
 
 
+def test_moved_along_axis_translates_along_the_pose_own_y_axis():
+    from sonographer.geometry import make_transform, rot_z
+
+    X = make_transform(rot_z(np.pi / 2), [0.01, 0.02, 0.03])  # y_I along -x_Ph
+    np.testing.assert_allclose(load_script().moved_along_axis(X, 1, 0.001)[:3, 3], [0.009, 0.02, 0.03], atol=1e-12)
+
+
 def test_moved_along_beam_translates_along_the_pose_own_z_axis():
     from sonographer.geometry import make_transform, rot_x
 
@@ -68,6 +81,7 @@ def test_moved_along_beam_translates_along_the_pose_own_z_axis():
 
 @pytest.mark.parametrize("flags, message", [(["--along-beam-mm", "nan"], "finite"),
                                             (["--along-beam-mm", "25"], "within"),
+                                            (["--across-plane-mm", "inf"], "--across-plane-mm"),
                                             (["--speckle-seeds", "-1"], ">= 0")])
 def test_bad_scan_options_are_one_line_errors(flags, message, capsys):
     with pytest.raises(SystemExit) as exit_info:
