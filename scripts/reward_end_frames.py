@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     from sonographer.imaging.phantoms import get_phantom
     from sonographer.imaging.presets import get_preset
     from sonographer.models.datasets import load_demonstrations
-    from sonographer.models.scoring import RewardScorer
+    from sonographer.models.scoring import RewardScorer, apply_calibration
     from sonographer.reporting import write_json_report
 
     try:
@@ -125,9 +125,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.across_plane_mm:
             images = np.stack([simulator.image(moved_along_axis(X_PhI_standard, 1, mm * 1e-3),
                                                float(config.expert.contact_force_N)) for mm in args.across_plane_mm])
-            across_plane = {"offsets_mm": list(args.across_plane_mm),
-                            "rewards": [float(v) for v in scorer.score(images)],
-                            "raw_rewards": [float(v) for v in scorer.raw_score(images)]}
+            raw = scorer.raw_score(images)
+            calibrated = raw if scorer.calibration is None else apply_calibration(raw, scorer.calibration)
+            across_plane = {"offsets_mm": list(args.across_plane_mm), "rewards": [float(v) for v in calibrated],
+                            "raw_rewards": [float(v) for v in raw]}
         X_WPh = None
         if config.mode == "station":  # Drake only here: a kinematic recording's poses are in Ph already
             from sonographer.demos.station_recording import station_scenario
