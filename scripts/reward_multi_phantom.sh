@@ -29,6 +29,10 @@
 # vessel_random_46_48db, _47_48db; docs/reports/reward/eleventh/protocol.md).  r12 scored higher and
 # stayed (docs/reward.md, "Eleventh session").
 #
+# Thirteenth session (the tail of this script): the vessel's recipe on recordings at the 3 mm gel default
+# (gel12), shipped as models/checkpoints/mi_gpsr_vessel_multi.pt; the heart's and kidney's models stay
+# trained on 0.3 mm recordings.
+#
 # kidney_random_2 is not used: the station's safety stop latched in its first demonstration (the
 # expert's path ran over the block's edge), so the kidney uses random phantoms 0, 1, 3, 4, 5, 6.
 #
@@ -201,4 +205,39 @@ for v in $sets11; do
 done
 decide "ca25=$OUT/ca25ens5_mi-gpsr_vessel.val11.{set}.json" "r12=$OUT/r12ens5_mi-gpsr_vessel.val11.{set}.json" \
   "$OUT/decision_contact_loss_vessel.json" $sets11
+
+# Thirteenth session, the vessel only: the shipped recipe on the same demonstrations recorded at the 3 mm gel
+# default (gel12; docs/reports/reward/thirteenth/protocol_gel_training.md), decided against r12 on the eleven
+# validation sets recorded at 3 mm as well; gel12 won (1.8946 against 1.8939) and is shipped as
+# models/checkpoints/mi_gpsr_vessel_multi.pt.  GEL (default runs/s13) holds gel_train/ and gel_val/.
+GEL=${GEL:-runs/s13}
+SCENARIO_FLAGS=()   # the current default scenario: 3 mm coupling
+RAND=$GEL/gel_train
+[ -f "$RAND/vessel_seen/demos.json" ] || sonographer demos record --phantom vessel_seen --count 10 --seed 0 \
+  --off-target 9 --rows 128 --cols 128 --station --out "$RAND/vessel_seen"
+for k in 0 1 2 3 4 5; do record vessel "$k" $((300 + k)); done
+for k in 6 7 8 9 10 11; do record vessel "$k" $((1000 + k)); done
+dirs=("$RAND/vessel_seen"); for k in 0 1 2 3 4 5 6 7 8 9 10 11; do dirs+=("$RAND/vessel_random_$k"); done
+VAL=$GEL/gel_val; VAL2=$VAL; VAL3=$VAL
+record_set "$VAL/vessel_seen_val" vessel_seen 600
+record_set "$VAL/vessel_seen_val2" vessel_seen 800
+record_set "$VAL/vessel_seen_val3" vessel_seen 900
+for K in 40 41 42 43; do record_set "$VAL/vessel_random_${K}_48db" "vessel_random_$K" $((600 + K)) --gain-db 48; done
+for K in 44 45; do record_set "$VAL/vessel_random_${K}_48db" "vessel_random_$K" $((800 + K)) --gain-db 48; done
+for K in 46 47; do record_set "$VAL/vessel_random_${K}_48db" "vessel_random_$K" $((900 + K)) --gain-db 48; done
+for s in 0 1 2 3 4; do
+  sonographer train --method mi-gpsr --demos "${dirs[@]}" --out "$OUT/gel12s${s}_mi-gpsr_vessel.pt" "${FLAGS[@]}" \
+    --augment-gain 0.5 --seed "$s" --report "$OUT/gel12s${s}_mi-gpsr_vessel.train.json"
+done
+sonographer reward ensemble --models "$OUT"/gel12s{0,1,2,3,4}_mi-gpsr_vessel.pt --out "$OUT/gel12ens5_mi-gpsr_vessel.pt"
+sonographer reward calibrate --model "$OUT/gel12ens5_mi-gpsr_vessel.pt" --demos "${dirs[@]}" \
+  --out "$OUT/gel12ens5_mi-gpsr_vessel.cal.pt" --report "$OUT/gel12ens5_mi-gpsr_vessel.cal.json"
+for v in $sets11; do
+  sonographer reward evaluate --model "$OUT/gel12ens5_mi-gpsr_vessel.cal.pt" --demos "$VAL/vessel_$v" \
+    --report "$OUT/gel12ens5_mi-gpsr_vessel.gelval.$v.json"
+  sonographer reward evaluate --model "$OUT/r12ens5_mi-gpsr_vessel.cal.pt" --demos "$VAL/vessel_$v" \
+    --report "$OUT/r12ens5_mi-gpsr_vessel.gelval.$v.json"
+done
+decide "gel12=$OUT/gel12ens5_mi-gpsr_vessel.gelval.{set}.json" "r12=$OUT/r12ens5_mi-gpsr_vessel.gelval.{set}.json" \
+  "$OUT/decision_gel12_vessel.json" $sets11
 python scripts/reward_multi_table.py "$OUT"
