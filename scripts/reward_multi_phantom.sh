@@ -30,8 +30,8 @@
 # stayed (docs/reward.md, "Eleventh session").
 #
 # Thirteenth session (the tail of this script): the vessel's recipe on recordings at the 3 mm gel default
-# (gel12), shipped as models/checkpoints/mi_gpsr_vessel_multi.pt; the heart's and kidney's models stay
-# trained on 0.3 mm recordings.
+# (gel12) and the kidney's (gel12k), shipped as models/checkpoints/mi_gpsr_{vessel,kidney}_multi.pt; the
+# heart's model stays trained on 0.3 mm recordings.
 #
 # kidney_random_2 is not used: the station's safety stop latched in its first demonstration (the
 # expert's path ran over the block's edge), so the kidney uses random phantoms 0, 1, 3, 4, 5, 6.
@@ -240,4 +240,34 @@ for v in $sets11; do
 done
 decide "gel12=$OUT/gel12ens5_mi-gpsr_vessel.gelval.{set}.json" "r12=$OUT/r12ens5_mi-gpsr_vessel.gelval.{set}.json" \
   "$OUT/decision_gel12_vessel.json" $sets11
+# The kidney the same way (gel12k; the protocol's addendum), shift-jittered as r12sh; gel12k won (1.8675 against
+# 1.8319) and is shipped as models/checkpoints/mi_gpsr_kidney_multi.pt.
+a=kidney
+[ -f "$RAND/kidney_seen/demos.json" ] || sonographer demos record --phantom kidney_seen --count 10 --seed 2 \
+  --off-target 9 --fan-deg 6 14 --rows 128 --cols 128 --station --out "$RAND/kidney_seen"
+for k in 0 1 3 4 5 6; do record kidney "$k" $((320 + k)) --fan-deg 6 14; done
+for k in 7 8 9 10 11 12; do record kidney "$k" $((1200 + k)) --fan-deg 6 14; done
+dirs=("$RAND/kidney_seen"); for k in 0 1 3 4 5 6 7 8 9 10 11 12; do dirs+=("$RAND/kidney_random_$k"); done
+record_set "$VAL/kidney_seen_val" kidney_seen 602
+record_set "$VAL/kidney_seen_val2" kidney_seen 802
+for K in 40 41 42 43; do record_set "$VAL/kidney_random_${K}_48db" "kidney_random_$K" $((620 + K)) --gain-db 48; done
+for K in 44 45; do record_set "$VAL/kidney_random_${K}_48db" "kidney_random_$K" $((820 + K)) --gain-db 48; done
+for s in 0 1 2 3 4; do
+  sonographer train --method mi-gpsr --demos "${dirs[@]}" --out "$OUT/gel12ks${s}_mi-gpsr_kidney.pt" "${FLAGS[@]}" \
+    --augment-gain 0.5 --seed "$s" --report "$OUT/gel12ks${s}_mi-gpsr_kidney.train.json"
+done
+sonographer reward ensemble --models "$OUT"/gel12ks{0,1,2,3,4}_mi-gpsr_kidney.pt --out "$OUT/gel12kens5_mi-gpsr_kidney.pt"
+sonographer reward ensemble --models "$OUT/gel12kens5_mi-gpsr_kidney.pt" --shift-rows -2 -1 0 1 2 \
+  --out "$OUT/gel12ksh_mi-gpsr_kidney.pt"
+sonographer reward calibrate --model "$OUT/gel12ksh_mi-gpsr_kidney.pt" --demos "${dirs[@]}" \
+  --out "$OUT/gel12ksh_mi-gpsr_kidney.cal.pt" --report "$OUT/gel12ksh_mi-gpsr_kidney.cal.json"
+sets8="seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db"
+for v in $sets8; do
+  for m in gel12ksh r12sh; do
+    sonographer reward evaluate --model "$OUT/${m}_mi-gpsr_kidney.cal.pt" --demos "$VAL/kidney_$v" \
+      --report "$OUT/${m}_mi-gpsr_kidney.gelval.$v.json"
+  done
+done
+decide "gel12k=$OUT/gel12ksh_mi-gpsr_kidney.gelval.{set}.json" "r12sh=$OUT/r12sh_mi-gpsr_kidney.gelval.{set}.json" \
+  "$OUT/decision_gel12k_kidney.json" $sets8
 python scripts/reward_multi_table.py "$OUT"
