@@ -213,33 +213,44 @@ decide "ca25=$OUT/ca25ens5_mi-gpsr_vessel.val11.{set}.json" "r12=$OUT/r12ens5_mi
 GEL=${GEL:-runs/s13}
 SCENARIO_FLAGS=()   # the current default scenario: 3 mm coupling
 RAND=$GEL/gel_train
+VAL=$GEL/gel_val; VAL2=$VAL; VAL3=$VAL
+gel_seeds() {  # tag: MI-GPSR seeds 0-4 on ${dirs[@]} (the shipped flags, --augment-gain 0.5) and their ensemble
+  local tag=$1 s
+  for s in 0 1 2 3 4; do
+    sonographer train --method mi-gpsr --demos "${dirs[@]}" --out "$OUT/${tag}s${s}_mi-gpsr_$a.pt" "${FLAGS[@]}" \
+      --augment-gain 0.5 --seed "$s" --report "$OUT/${tag}s${s}_mi-gpsr_$a.train.json"
+  done
+  sonographer reward ensemble --models "$OUT/${tag}"s{0,1,2,3,4}_mi-gpsr_$a.pt --out "$OUT/${tag}ens5_mi-gpsr_$a.pt"
+}
+gel_calibrate() {  # stem: calibrate on the training folders
+  sonographer reward calibrate --model "$OUT/$1_mi-gpsr_$a.pt" --demos "${dirs[@]}" \
+    --out "$OUT/$1_mi-gpsr_$a.cal.pt" --report "$OUT/$1_mi-gpsr_$a.cal.json"
+}
+gel_decide() {  # candidate-stem baseline-stem candidate-name baseline-name report sets...: both on the 3 mm sets
+  local c=$1 b=$2 cn=$3 bn=$4 report=$5 v m; shift 5
+  for v in "$@"; do
+    for m in "$c" "$b"; do
+      sonographer reward evaluate --model "$OUT/${m}_mi-gpsr_$a.cal.pt" --demos "$VAL/${a}_$v" \
+        --report "$OUT/${m}_mi-gpsr_$a.gelval.$v.json"
+    done
+  done
+  decide "$cn=$OUT/${c}_mi-gpsr_$a.gelval.{set}.json" "$bn=$OUT/${b}_mi-gpsr_$a.gelval.{set}.json" "$report" "$@"
+}
+a=vessel
 [ -f "$RAND/vessel_seen/demos.json" ] || sonographer demos record --phantom vessel_seen --count 10 --seed 0 \
   --off-target 9 --rows 128 --cols 128 --station --out "$RAND/vessel_seen"
 for k in 0 1 2 3 4 5; do record vessel "$k" $((300 + k)); done
 for k in 6 7 8 9 10 11; do record vessel "$k" $((1000 + k)); done
 dirs=("$RAND/vessel_seen"); for k in 0 1 2 3 4 5 6 7 8 9 10 11; do dirs+=("$RAND/vessel_random_$k"); done
-VAL=$GEL/gel_val; VAL2=$VAL; VAL3=$VAL
 record_set "$VAL/vessel_seen_val" vessel_seen 600
 record_set "$VAL/vessel_seen_val2" vessel_seen 800
 record_set "$VAL/vessel_seen_val3" vessel_seen 900
 for K in 40 41 42 43; do record_set "$VAL/vessel_random_${K}_48db" "vessel_random_$K" $((600 + K)) --gain-db 48; done
 for K in 44 45; do record_set "$VAL/vessel_random_${K}_48db" "vessel_random_$K" $((800 + K)) --gain-db 48; done
 for K in 46 47; do record_set "$VAL/vessel_random_${K}_48db" "vessel_random_$K" $((900 + K)) --gain-db 48; done
-for s in 0 1 2 3 4; do
-  sonographer train --method mi-gpsr --demos "${dirs[@]}" --out "$OUT/gel12s${s}_mi-gpsr_vessel.pt" "${FLAGS[@]}" \
-    --augment-gain 0.5 --seed "$s" --report "$OUT/gel12s${s}_mi-gpsr_vessel.train.json"
-done
-sonographer reward ensemble --models "$OUT"/gel12s{0,1,2,3,4}_mi-gpsr_vessel.pt --out "$OUT/gel12ens5_mi-gpsr_vessel.pt"
-sonographer reward calibrate --model "$OUT/gel12ens5_mi-gpsr_vessel.pt" --demos "${dirs[@]}" \
-  --out "$OUT/gel12ens5_mi-gpsr_vessel.cal.pt" --report "$OUT/gel12ens5_mi-gpsr_vessel.cal.json"
-for v in $sets11; do
-  sonographer reward evaluate --model "$OUT/gel12ens5_mi-gpsr_vessel.cal.pt" --demos "$VAL/vessel_$v" \
-    --report "$OUT/gel12ens5_mi-gpsr_vessel.gelval.$v.json"
-  sonographer reward evaluate --model "$OUT/r12ens5_mi-gpsr_vessel.cal.pt" --demos "$VAL/vessel_$v" \
-    --report "$OUT/r12ens5_mi-gpsr_vessel.gelval.$v.json"
-done
-decide "gel12=$OUT/gel12ens5_mi-gpsr_vessel.gelval.{set}.json" "r12=$OUT/r12ens5_mi-gpsr_vessel.gelval.{set}.json" \
-  "$OUT/decision_gel12_vessel.json" $sets11
+gel_seeds gel12
+gel_calibrate gel12ens5
+gel_decide gel12ens5 r12ens5 gel12 r12 "$OUT/decision_gel12_vessel.json" $sets11
 # The kidney the same way (gel12k; the protocol's addendum), shift-jittered as r12sh; gel12k won (1.8675 against
 # 1.8319) and is shipped as models/checkpoints/mi_gpsr_kidney_multi.pt.
 a=kidney
@@ -252,22 +263,10 @@ record_set "$VAL/kidney_seen_val" kidney_seen 602
 record_set "$VAL/kidney_seen_val2" kidney_seen 802
 for K in 40 41 42 43; do record_set "$VAL/kidney_random_${K}_48db" "kidney_random_$K" $((620 + K)) --gain-db 48; done
 for K in 44 45; do record_set "$VAL/kidney_random_${K}_48db" "kidney_random_$K" $((820 + K)) --gain-db 48; done
-for s in 0 1 2 3 4; do
-  sonographer train --method mi-gpsr --demos "${dirs[@]}" --out "$OUT/gel12ks${s}_mi-gpsr_kidney.pt" "${FLAGS[@]}" \
-    --augment-gain 0.5 --seed "$s" --report "$OUT/gel12ks${s}_mi-gpsr_kidney.train.json"
-done
-sonographer reward ensemble --models "$OUT"/gel12ks{0,1,2,3,4}_mi-gpsr_kidney.pt --out "$OUT/gel12kens5_mi-gpsr_kidney.pt"
+gel_seeds gel12k
 sonographer reward ensemble --models "$OUT/gel12kens5_mi-gpsr_kidney.pt" --shift-rows -2 -1 0 1 2 \
   --out "$OUT/gel12ksh_mi-gpsr_kidney.pt"
-sonographer reward calibrate --model "$OUT/gel12ksh_mi-gpsr_kidney.pt" --demos "${dirs[@]}" \
-  --out "$OUT/gel12ksh_mi-gpsr_kidney.cal.pt" --report "$OUT/gel12ksh_mi-gpsr_kidney.cal.json"
-sets8="seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db"
-for v in $sets8; do
-  for m in gel12ksh r12sh; do
-    sonographer reward evaluate --model "$OUT/${m}_mi-gpsr_kidney.cal.pt" --demos "$VAL/kidney_$v" \
-      --report "$OUT/${m}_mi-gpsr_kidney.gelval.$v.json"
-  done
-done
-decide "gel12k=$OUT/gel12ksh_mi-gpsr_kidney.gelval.{set}.json" "r12sh=$OUT/r12sh_mi-gpsr_kidney.gelval.{set}.json" \
-  "$OUT/decision_gel12k_kidney.json" $sets8
+gel_calibrate gel12ksh
+gel_decide gel12ksh r12sh gel12k r12sh "$OUT/decision_gel12k_kidney.json" \
+  seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
 python scripts/reward_multi_table.py "$OUT"
