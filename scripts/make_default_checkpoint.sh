@@ -13,9 +13,8 @@
 # recordings (scripts/reward_record_station.sh records the same seen sets, seeds 0, 1, 2; see docs/reward.md).
 # The kidney's demonstrations fan the probe (--fan-deg 6 14, since the third session) and live in
 # FAN_DEMOS_DIR; the vessel's and the heart's do not.
-# Recordings use the dry 0.3 mm acoustic coupling with which every shipped model was trained
-# (REWARD_SCENARIO, default docs/reports/reward/thirteenth/scenario_coupling_0p3mm.yaml; set it empty to
-# record with the current default scenario, 3 mm gel coupling since the thirteenth session).
+# Recordings use the 0.3 mm acoustic coupling of the shipped models' training data unless REWARD_SCENARIO
+# says otherwise (scripts/reward_scenario.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi
@@ -23,8 +22,7 @@ DEMOS=${1:-runs/demos_station}
 MODE=${2:-station}
 FAN_DEMOS=${3:-runs/demos_fan}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-SCENARIO_FLAGS=(); REWARD_SCENARIO=${REWARD_SCENARIO-docs/reports/reward/thirteenth/scenario_coupling_0p3mm.yaml}
-[ -n "$REWARD_SCENARIO" ] && SCENARIO_FLAGS=(--scenario "$REWARD_SCENARIO")
+. scripts/reward_scenario.sh
 # The network and training settings of the shipped checkpoints (the same as scripts/reward_experiment.sh).
 TRAIN_FLAGS=(--method mi-gpsr --select 6 --validation 1 --steps 4000 --image-size 64 64 --channels 8 16 32 32
              --pool-rows --normalization standardize --seed 0 --overwrite)

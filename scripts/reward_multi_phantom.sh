@@ -43,9 +43,8 @@
 #        fanned kidney_seen set of scripts/make_default_checkpoint.sh.  Sets already recorded are kept.
 # Cost on the 2-core machine: recording about 2 minutes per set, MI-GPSR about 8-15 minutes per model with
 # two trainings side by side.
-# Recordings use the dry 0.3 mm acoustic coupling with which every shipped model was trained
-# (REWARD_SCENARIO, default docs/reports/reward/thirteenth/scenario_coupling_0p3mm.yaml; set it empty to
-# record with the current default scenario, 3 mm gel coupling since the thirteenth session).
+# Recordings use the 0.3 mm acoustic coupling of the shipped models' training data unless REWARD_SCENARIO
+# says otherwise (scripts/reward_scenario.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi
@@ -57,8 +56,7 @@ VAL=${5:-runs/demos_val}
 VAL2=${6:-runs/demos_val2}
 VAL3=${7:-runs/demos_val3}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-SCENARIO_FLAGS=(); REWARD_SCENARIO=${REWARD_SCENARIO-docs/reports/reward/thirteenth/scenario_coupling_0p3mm.yaml}
-[ -n "$REWARD_SCENARIO" ] && SCENARIO_FLAGS=(--scenario "$REWARD_SCENARIO")
+. scripts/reward_scenario.sh
 FLAGS=(--select 6 --validation 1 --steps 6000 --image-size 64 64 --channels 8 16 32 32 --pool-rows
        --normalization standardize)
 mkdir -p "$OUT"

@@ -6,16 +6,14 @@
 # (--fan-deg; the vessel sets never fan: a tilt about a vessel's long axis keeps the centerline in the
 # plane). The shipped checkpoints were trained on sets recorded without it.
 # Usage: [ANATOMIES="heart kidney"] [FAN="6 14"] scripts/reward_record_station.sh [OUT_DIR]
-# Recordings use the dry 0.3 mm acoustic coupling with which every shipped model was trained
-# (REWARD_SCENARIO, default docs/reports/reward/thirteenth/scenario_coupling_0p3mm.yaml; set it empty to
-# record with the current default scenario, 3 mm gel coupling since the thirteenth session).
+# Recordings use the 0.3 mm acoustic coupling of the shipped models' training data unless REWARD_SCENARIO
+# says otherwise (scripts/reward_scenario.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -f .venv/bin/activate ] && ! command -v sonographer >/dev/null; then . .venv/bin/activate; fi
 D=${1:-runs/demos_station}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-SCENARIO_FLAGS=(); REWARD_SCENARIO=${REWARD_SCENARIO-docs/reports/reward/thirteenth/scenario_coupling_0p3mm.yaml}
-[ -n "$REWARD_SCENARIO" ] && SCENARIO_FLAGS=(--scenario "$REWARD_SCENARIO")
+. scripts/reward_scenario.sh
 F=(--rows 128 --cols 128 --station "${SCENARIO_FLAGS[@]}")
 record() {  # name phantom count seed [extra...]
   local name=$1 phantom=$2 count=$3 seed=$4; shift 4
