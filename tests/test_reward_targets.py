@@ -27,8 +27,20 @@ def test_seen_and_unseen_sets_are_held_to_their_own_targets(tmp_path, capsys):
     assert "| kidney | seen | 3 | **0.899** | 0.950 |" in out and "3 of 4 targets met" in out
 
 
+def test_reports_joined_by_commas_are_pooled_by_demonstration_count(tmp_path):
+    write_report(tmp_path / "a.json", 0.95, 0.80, count=10)
+    write_report(tmp_path / "b.json", 0.85, 0.95, count=30)
+    result = load_script().check_targets([load_script().parse_set(f"heart:seen={tmp_path}/a.json,{tmp_path}/b.json")])
+    (row,) = result["sets"]
+    assert row["count"] == 40
+    assert row["spearman"] == pytest.approx((10 * 0.95 + 30 * 0.85) / 40)          # 0.875: short of 0.9
+    assert row["last_frame_reward"] == pytest.approx((10 * 0.80 + 30 * 0.95) / 40)  # 0.9125: met
+    assert row["met"] == {"spearman": False, "last_frame_reward": True}
+
+
 @pytest.mark.parametrize("text, message", [
     ("vessel=r.json", "ANATOMY:KIND=REPORT"),
+    ("vessel:seen=a.json,", "ANATOMY:KIND=REPORT"),
     ("vessel:test=r.json", "KIND must be one of seen, unseen"),
     ("vessel:seen=missing.json", "missing.json"),
 ])
