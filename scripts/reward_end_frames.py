@@ -16,6 +16,10 @@ these images are scored with a reward checkpoint:
 - ``standard_across_plane`` (with ``--across-plane-mm``, once per folder): the standard pose moved out of
   its plane along y_I by each offset, scored calibrated and raw (how sharply the reward falls off
   either side of the standard plane);
+- ``tissue_fraction`` (with ``--tissue NAME``): the fraction of the image's pixels that show tissue NAME
+  (e.g. the kidney's ``sinus``) in the centre of the beam at the recorded last pose, from the phantom's
+  labels (``BModeSimulator.tissue_labels``); with ``--across-plane-mm`` also per offset.  Whether the last
+  frames that score low are the ones that miss a structure;
 - ``other_speckle`` (with ``--speckle-seeds N``): the image at the recorded last pose from simulators with
   seeds 1..N, i.e. the same pose and anatomy with other scatterer realizations (``seeds``, ``rewards``,
   their ``mean`` and ``std``): how much of the score is speckle.
@@ -34,7 +38,7 @@ final scatter.  Usage::
 
     python scripts/reward_end_frames.py --model models/checkpoints/mi_gpsr_kidney_multi.pt \
         --demos runs/demos_station/kidney_unseen [--along-beam-mm -0.5 0.5 1] [--across-plane-mm -1 1]
-        [--speckle-seeds 5] [--report PATH]
+        [--speckle-seeds 5] [--tissue sinus] [--report PATH]
 """
 
 from __future__ import annotations
@@ -85,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
                         "(raw and calibrated; default none)")
     parser.add_argument("--speckle-seeds", type=int, default=0, metavar="N",
                         help="also score the recorded last pose with N other scatterer realizations (default 0)")
+    parser.add_argument("--tissue", metavar="NAME", help="also report the fraction of each last frame showing this "
+                        "tissue of the phantom (e.g. sinus; default none)")
     parser.add_argument("--report", help="JSON report path")
     args = parser.parse_args(argv)
     for flag, offsets in (("--along-beam-mm", args.along_beam_mm), ("--across-plane-mm", args.across_plane_mm)):
@@ -119,16 +125,23 @@ def main(argv: list[str] | None = None) -> int:
         simulator = BModeSimulator(phantom, preset, geometry=geometry, seed=0)
         other_speckle = [BModeSimulator(phantom, preset, geometry=geometry, seed=seed)
                          for seed in range(1, args.speckle_seeds + 1)]
+        tissue = None if args.tissue is None else phantom.tissue_index(args.tissue)
+
+        def tissue_fraction(X_PhI: np.ndarray) -> float:
+            return float(np.mean(simulator.tissue_labels(X_PhI) == tissue))
+
         X_PhI_standard = lowered_to_contact(phantom.target_pose_Ph(), config.press_depth_m)
         standard = simulator.image(X_PhI_standard, float(config.expert.contact_force_N))
         across_plane = None
         if args.across_plane_mm:
-            images = np.stack([simulator.image(moved_along_axis(X_PhI_standard, 1, mm * 1e-3),
-                                               float(config.expert.contact_force_N)) for mm in args.across_plane_mm])
+            moved = [moved_along_axis(X_PhI_standard, 1, mm * 1e-3) for mm in args.across_plane_mm]
+            images = np.stack([simulator.image(X, float(config.expert.contact_force_N)) for X in moved])
             raw = scorer.raw_score(images)
             calibrated = raw if scorer.calibration is None else apply_calibration(raw, scorer.calibration)
             across_plane = {"offsets_mm": list(args.across_plane_mm), "rewards": [float(v) for v in calibrated],
                             "raw_rewards": [float(v) for v in raw]}
+            if tissue is not None:
+                across_plane["tissue_fraction"] = [tissue_fraction(X) for X in moved]
         X_WPh = None
         if config.mode == "station":  # Drake only here: a kinematic recording's poses are in Ph already
             from sonographer.demos.station_recording import station_scenario
@@ -159,6 +172,8 @@ def main(argv: list[str] | None = None) -> int:
             r = scorer.score(np.stack([simulator.image(moved_along_beam(X_PhI_recorded, mm * 1e-3), force)
                                        for mm in offsets_mm]))
             row["at_recorded"] = float(r[0])
+            if tissue is not None:
+                row["tissue_fraction"] = tissue_fraction(X_PhI_recorded)
             row["along_beam"] = {"offsets_mm": list(args.along_beam_mm), "rewards": [float(v) for v in r[1:]]}
             if other_speckle:
                 r = scorer.score(np.stack([sim.image(X_PhI_recorded, force) for sim in other_speckle]))
@@ -174,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(f"{'demonstration':24s} {'station last':>12s} {'kinematic end':>14s} {'kinematic standard':>19s}"
           f" {'at recorded':>12s}   along the beam ({', '.join(f'{v:+g}' for v in args.along_beam_mm)} mm)"
-          "   plan - standard (x, y, z mm; deg)   last pose - planned (x, y, z mm; deg)")
+          "   plan - standard (x, y, z mm; deg)   last pose - planned (x, y, z mm; deg)"
+          + (f"   {args.tissue} fraction" if tissue is not None else ""))
     for row in rows:
         pose = "   " + offset_text(row["plan_vs_standard_mm"], row["plan_vs_standard_deg"])
         if "station_vs_plan_mm" in row:
@@ -183,14 +199,20 @@ def main(argv: list[str] | None = None) -> int:
         speckle = ""
         if "other_speckle" in row:
             speckle = f"   other speckle {row['other_speckle']['mean']:.3f} +- {row['other_speckle']['std']:.3f} (sd)"
+        fraction = f"   {row['tissue_fraction']:.4f}" if "tissue_fraction" in row else ""
         print(f"{row['name']:24s} {row['station_last']:12.3f} {row['kinematic_end']:14.3f} "
-              f"{row['kinematic_standard']:19.3f} {row['at_recorded']:12.3f}   {along}{pose}{speckle}")
+              f"{row['kinematic_standard']:19.3f} {row['at_recorded']:12.3f}   {along}{pose}{speckle}{fraction}")
     if across_plane is not None:
         print("standard pose moved out of plane (y_I mm: calibrated / raw): " + " ".join(
             f"{mm:+g}: {r:.3f} / {raw:.3f}" for mm, r, raw in
             zip(across_plane["offsets_mm"], across_plane["rewards"], across_plane["raw_rewards"])))
+    if across_plane is not None and tissue is not None:
+        print(f"{args.tissue} fraction out of plane: " + " ".join(
+            f"{mm:+g}: {v:.4f}" for mm, v in zip(across_plane["offsets_mm"], across_plane["tissue_fraction"])))
     if args.report:
         report = {"model": args.model, "demos": args.demos, "demonstrations": rows}
+        if tissue is not None:
+            report["tissue"] = args.tissue
         if across_plane is not None:
             report["standard_across_plane"] = across_plane
         write_json_report(args.report, report)

@@ -235,3 +235,24 @@ def test_beam_direction_bins_share_the_scatterers():
     a = env(2.4)
     across, within = corr(a, env(2.6)), corr(a, env(2.2))
     assert within > 0.8 and across > within - 0.05
+
+
+def test_tissue_labels_show_the_anatomy_the_image_is_made_of():
+    sim = BModeSimulator("kidney_seen", "exvivo")
+    ph = sim.phantom
+    sinus, cortex = ph.tissue_index("sinus"), ph.tissue_index("cortex")
+    # The sinus of kidney_seen spans y_O from (0.35 - 0.42) * 16 mm = -1.12 mm to +12.3 mm: the standard
+    # plane (y_O = 0) cuts a sliver of it, y_O = +5 mm nearly its widest section, y_O = -2 mm none.  The
+    # standard pose's y_I is -y_O.
+    def plane_at(y_m):  # the standard pose moved along its own y_I
+        X = ph.standard_pose_Ph().copy()
+        X[:3, 3] += y_m * X[:3, 1]
+        return X
+    standard, wide, beside = (sim.tissue_labels(plane_at(y)) for y in (0.0, -0.005, 0.002))
+    assert standard.shape == (sim.geometry.rows, sim.geometry.cols) and standard.dtype == np.uint8
+    assert 0 < (standard == sinus).sum() < (wide == sinus).sum() and (beside == sinus).sum() == 0
+    assert (beside == cortex).sum() > 0          # the cortex is still in the off-sinus plane
+    # The organ's centre (24 mm deep) is at its row: the labels follow the pixels of image().
+    rows = np.flatnonzero((wide[:, sim.geometry.cols // 2] == sinus))
+    depth_m = sim.geometry.depth_m * (rows.mean() + 0.5) / sim.geometry.rows
+    assert abs(depth_m - ph.target_depth_m()) < 0.003

@@ -21,7 +21,7 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
     report = tmp_path / "end.json"
     assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path / "demos"),
                                "--along-beam-mm", "-5", "0", "--speckle-seeds", "2", "--across-plane-mm", "0", "15",
-                               "--report", str(report)]) == 0
+                               "--tissue", "sinus", "--report", str(report)]) == 0
     rows = json.loads(report.read_text())["demonstrations"]
     assert [r["name"] for r in rows] == ["kidney_seen_00", "kidney_seen_01"]
     for r in rows:
@@ -45,6 +45,9 @@ def test_a_kinematic_recording_scores_its_last_frame_like_the_replanned_end_pose
     assert across["rewards"][0] == pytest.approx(rows[0]["kinematic_standard"], abs=1e-6)  # the same image
     assert across["rewards"][1] < across["rewards"][0] - 0.1  # 15 mm out of plane: beside the kidney
     assert all(0.0 <= v <= 1.0 for v in across["raw_rewards"])
+    # the standard plane cuts kidney_seen's sinus; 15 mm out of plane there is no kidney at all
+    assert across["tissue_fraction"][0] > 0.0 and across["tissue_fraction"][1] == 0.0
+    assert rows[0]["tissue_fraction"] > 0.0 and rows[1]["tissue_fraction"] == 0.0  # off target: beside it
     # the planted off-target demonstration's plan ends far from the standard pose, the normal one near it
     assert np.linalg.norm(rows[1]["plan_vs_standard_mm"]) > 5 * np.linalg.norm(rows[0]["plan_vs_standard_mm"])
     assert np.linalg.norm(rows[0]["plan_vs_standard_mm"]) < 3.0 and rows[0]["plan_vs_standard_deg"] < 5.0
@@ -88,6 +91,14 @@ def test_bad_scan_options_are_one_line_errors(flags, message, capsys):
         load_script().main(["--model", "m.pt", "--demos", "d", *flags])
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_an_unknown_tissue_is_a_one_line_error(tmp_path, capsys):
+    record_quick_demos(tmp_path / "demos", "kidney_seen", 7, off_target=(1,))
+    assert load_script().main(["--model", str(default_checkpoint("kidney")), "--demos", str(tmp_path / "demos"),
+                               "--tissue", "liver"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and "no tissue 'liver'" in err and "sinus" in err
 
 
 def test_a_folder_without_demos_json_is_a_one_line_error(tmp_path, capsys):

@@ -335,27 +335,48 @@ class BModeSimulator:
         """
         return np.sqrt(self.envelope2(X_PhI, contact_force_N))
 
-    def envelope2(self, X_PhI: np.ndarray, contact_force_N: float = 5.0) -> np.ndarray:
-        """Squared envelope (intensity), float32 (rows, cols); see :meth:`envelope`."""
-        X = self.check_pose(X_PhI)
-        g, cfg = self.geometry, self.config
-        R, p_face = X[:3, :3], X[:3, 3]
-        ex, ey, ez = R[:, 0], R[:, 1], R[:, 2]
-        # Acoustic contact, per scan line.
+    def _coupled_columns(self, X: np.ndarray) -> np.ndarray:
+        """Per scan line (cols,) whether its element is on the block within the coupling tolerance."""
+        p_face, ex = X[:3, 3], X[:3, 0]
         L, W, _ = self.phantom.box_size_m
         elems = p_face[None, :] + self._x_c[:, None] * ex[None, :]
         on_block = (np.abs(elems[:, 0]) <= L / 2) & (np.abs(elems[:, 1]) <= W / 2)
-        coupled = on_block & (elems[:, 2] <= cfg.contact_tolerance_m)
+        return on_block & (elems[:, 2] <= self.config.contact_tolerance_m)
+
+    def _plane_points(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The image plane's points as row offsets ``P_r`` (rows, 3) plus column offsets ``P_c`` (cols, 3),
+        metres in Ph, in the undeformed tissue (the compression of :meth:`_axial_offsets` undone)."""
+        p_face, ex, ez = X[:3, 3], X[:3, 0], X[:3, 2]
+        return p_face[None, :] + self._axial_offsets(X)[:, None] * ez[None, :], self._x_c[:, None] * ex[None, :]
+
+    def _labels(self, X: np.ndarray, P_r: np.ndarray, P_c: np.ndarray, coupled: np.ndarray) -> np.ndarray:
+        """Tissue labels (rows, cols) at the plane's points; pixels above the surface under a coupled
+        element hold the couplant."""
+        labels = self.phantom.labels_grid(P_r, P_c)
+        if P_r[:, 2].max() + np.abs(self._x_c).max() * abs(X[2, 0]) > 0.0:   # some pixels above the surface
+            above = (P_r[:, 2, None] + P_c[None, :, 2]) > 0.0
+            labels[above & coupled[None, :]] = self._couplant
+        return labels
+
+    def tissue_labels(self, X_PhI: np.ndarray) -> np.ndarray:
+        """Tissue index (uint8 (rows, cols), into ``phantom.tissues``) at each pixel's point in the centre of
+        the elevation beam, for probe pose ``X_PhI`` (4, 4, metres, in Ph): which anatomy the image shows,
+        with the same tissue compression as :meth:`image` (0 outside the block)."""
+        X = self.check_pose(X_PhI)
+        P_r, P_c = self._plane_points(X)
+        return self._labels(X, P_r, P_c, self._coupled_columns(X))
+
+    def envelope2(self, X_PhI: np.ndarray, contact_force_N: float = 5.0) -> np.ndarray:
+        """Squared envelope (intensity), float32 (rows, cols); see :meth:`envelope`."""
+        X = self.check_pose(X_PhI)
+        cfg = self.config
+        ey, ez = X[:3, 1], X[:3, 2]
+        coupled = self._coupled_columns(X)   # acoustic contact, per scan line
         coupling = float(np.clip(contact_force_N / cfg.full_coupling_force_N, 0.0, 1.0))
         if coupling <= 0.0 or not coupled.any():
             return self._noise2.copy()
-        s_r = self._axial_offsets(X)
-        P_r = p_face[None, :] + s_r[:, None] * ez[None, :]          # (rows, 3)
-        P_c = self._x_c[:, None] * ex[None, :]                       # (cols, 3)
-        labels = self.phantom.labels_grid(P_r, P_c)
-        if P_r[:, 2].max() + np.abs(self._x_c).max() * abs(ex[2]) > 0.0:   # some pixels above the surface
-            above = (P_r[:, 2, None] + P_c[None, :, 2]) > 0.0
-            labels[above & coupled[None, :]] = self._couplant
+        P_r, P_c = self._plane_points(X)
+        labels = self._labels(X, P_r, P_c, coupled)
         self._tile_flat = self._tile_for(beam_bin(ez, cfg.beam_bin_deg))
         field = self._speckle(P_r, P_c, ey)
         field *= self._echo[labels]
