@@ -30,8 +30,9 @@
 # stayed (docs/reward.md, "Eleventh session").
 #
 # Thirteenth session (the tail of this script): the vessel's recipe on recordings at the 3 mm gel default
-# (gel12) and the kidney's (gel12k), shipped as models/checkpoints/mi_gpsr_{vessel,kidney}_multi.pt; the
-# heart's model stays trained on 0.3 mm recordings.
+# (gel12) and the kidney's (gel12k), shipped as models/checkpoints/mi_gpsr_{vessel,kidney}_multi.pt.
+# Fourteenth session (the very end): the heart's the same way (gel12h, shipped as mi_gpsr_heart_multi.pt), and
+# PTR and GPSR (seed 0) on each anatomy's gel-coupled folders for the comparison in docs/reward.md.
 #
 # kidney_random_2 is not used: the station's safety stop latched in its first demonstration (the
 # expert's path ran over the block's edge), so the kidney uses random phantoms 0, 1, 3, 4, 5, 6.
@@ -227,6 +228,7 @@ gel_calibrate() {  # stem: calibrate on the training folders
 gel_decide() {  # candidate-stem baseline-stem candidate-name baseline-name report sets...: both on the 3 mm sets
   local c=$1 b=$2 cn=$3 bn=$4 report=$5 v m; shift 5
   for v in "$@"; do
+    [ -f "$VAL/${a}_$v/demos.json" ] || continue   # a set stopped by the safety stop: decide() skips it too
     for m in "$c" "$b"; do
       sonographer reward evaluate --model "$OUT/${m}_mi-gpsr_$a.cal.pt" --demos "$VAL/${a}_$v" \
         --report "$OUT/${m}_mi-gpsr_$a.gelval.$v.json"
@@ -267,4 +269,33 @@ sonographer reward ensemble --models "$OUT/gel12kens5_mi-gpsr_kidney.pt" --shift
 gel_calibrate gel12ksh
 gel_decide gel12ksh r12sh gel12k r12sh "$OUT/decision_gel12k_kidney.json" \
   seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
+# Fourteenth session: the heart the same way (gel12h; docs/reports/reward/fourteenth/protocol.md, addendum 1),
+# shift-jittered as its r12sh, decided on its validation sets recorded at 3 mm (heart_random_42's stops on the
+# safety stop at its third demonstration, as in the tenth session, and is skipped); gel12h won (1.9293 against
+# 1.9065) and is shipped as models/checkpoints/mi_gpsr_heart_multi.pt.
+a=heart
+[ -f "$RAND/heart_seen/demos.json" ] || sonographer demos record --phantom heart_seen --count 10 --seed 1 \
+  --off-target 9 --rows 128 --cols 128 --station --out "$RAND/heart_seen"
+for k in 0 1 2 3 4 5; do record heart "$k" $((310 + k)); done
+for k in 6 7 8 9 10 11; do record heart "$k" $((1100 + k)); done
+dirs=("$RAND/heart_seen"); for k in 0 1 2 3 4 5 6 7 8 9 10 11; do dirs+=("$RAND/heart_random_$k"); done
+record_set "$VAL/heart_seen_val" heart_seen 601
+for K in 40 41 42 43; do record_set "$VAL/heart_random_${K}_48db" "heart_random_$K" $((610 + K)) --gain-db 48 || true; done
+record_set "$VAL/heart_seen_val2" heart_seen 801
+for K in 44 45; do record_set "$VAL/heart_random_${K}_48db" "heart_random_$K" $((810 + K)) --gain-db 48; done
+gel_seeds gel12h
+sonographer reward ensemble --models "$OUT/gel12hens5_mi-gpsr_heart.pt" --shift-rows -2 -1 0 1 2 \
+  --out "$OUT/gel12hsh_mi-gpsr_heart.pt"
+gel_calibrate gel12hsh
+gel_decide gel12hsh r12sh gel12h r12sh "$OUT/decision_gel12h_heart.json" \
+  seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
+# ... and, for the comparison of docs/reward.md ("Fourteenth session"), PTR and GPSR with seed 0 and the shipped
+# flags on each anatomy's gel-coupled training folders (calibrated; train() also evaluates them on $SEEN's sets).
+for a in vessel kidney heart; do
+  case $a in vessel) ks="0 1 2 3 4 5 6 7 8 9 10 11" ;; kidney) ks="0 1 3 4 5 6 7 8 9 10 11 12" ;;
+             heart) ks="0 1 2 3 4 5 6 7 8 9 10 11" ;; esac
+  dirs=("$RAND/${a}_seen"); for k in $ks; do dirs+=("$RAND/${a}_random_$k"); done
+  train gel ptr 0 --augment-gain 0.5
+  train gel gpsr 0 --augment-gain 0.5
+done
 python scripts/reward_multi_table.py "$OUT"
