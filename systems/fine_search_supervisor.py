@@ -35,7 +35,7 @@ from pydrake.systems.framework import LeafSystem
 
 from sonographer.geometry import PROBE_THICKNESS_M, PROBE_WIDTH_M
 from sonographer.planning.config import FineSearchConfig
-from sonographer.planning.fine_search import FineSearch, apply_offset, choose_candidate, offset_pose
+from sonographer.planning.fine_search import FineSearch, apply_offset, choose_candidate, offset_pose, tilt_incumbent
 from sonographer.planning.tilt_prior import TiltPrior
 from sonographer.planning.scan_path import ScanPath
 from sonographer.systems.probe_command import ProbeCommandPlan
@@ -273,8 +273,10 @@ class FineSearchSupervisor(LeafSystem):
     smoothed reward field interpolated at the search pose's R_z and R_x and the search centre's x, y
     (at the search pose's own x, y too with ``fine.coarse_prior_position``; 0 where the field has no
     valid cell) when that weight is positive; the candidate check compares
-    live rewards only, in coarse-rank order: a later candidate is chosen only if its live reward beats the
-    incumbent's by more than ``fine.turn_margin`` (:func:`choose_candidate`).  With a ``tilt_prior`` every
+    live rewards only, in coarse-rank order: another candidate is chosen only if its live reward beats the
+    incumbent's by more than ``fine.turn_margin`` (:func:`choose_candidate`); the incumbent is the
+    best-ranked candidate whose tilt is within ``fine.candidate_tilt_sigmas`` scales of the experts'
+    (:func:`tilt_incumbent`; the coarse best when there is no tilt prior).  With a ``tilt_prior`` every
     score compared (the search's and the candidates') is first lowered by the prior's penalty of the
     pose's tilt R_x (:class:`sonographer.planning.tilt_prior.TiltPrior`).
 
@@ -357,6 +359,12 @@ class FineSearchSupervisor(LeafSystem):
         """The tilt prior's penalty of a pose vector's R_x (0 without a prior)."""
         return 0.0 if self._tilt_prior is None else float(self._tilt_prior.penalty(float(vector[3])))
 
+    def _candidate_incumbent(self, box: _Box) -> int:
+        """The candidate check's incumbent: the best-ranked candidate with a tilt the experts support
+        (:func:`tilt_incumbent`, ``fine.candidate_tilt_sigmas``)."""
+        checked = box.candidates[:len(box.candidate_rewards)]
+        return tilt_incumbent([float(v[3]) for v in checked], self._tilt_prior, self._fine.candidate_tilt_sigmas)
+
     def _candidate_scores(self, box: _Box) -> list[float]:
         """The checked candidates' live rewards less their tilt penalties, in coarse-rank order."""
         return [r - self._tilt_penalty(box.candidates[k]) for k, r in enumerate(box.candidate_rewards)]
@@ -434,7 +442,8 @@ class FineSearchSupervisor(LeafSystem):
             box.extra_moves += 1
             self._approach(box, X_here, box.candidates[box.candidate_k])
         else:
-            best = choose_candidate(self._candidate_scores(box), self._fine.turn_margin)
+            best = choose_candidate(self._candidate_scores(box), self._fine.turn_margin,
+                                    self._candidate_incumbent(box))
             box.coarse_vector = box.candidates[best]
             box.candidates_done = True
             if best != box.candidate_k:
@@ -587,6 +596,7 @@ class FineSearchSupervisor(LeafSystem):
                                                                      if k < len(box.candidate_rewards) else None)}
                                for k, v in enumerate(box.candidates)],
                 "corrections": box.total_corrections,
-                "chosen_candidate": (choose_candidate(self._candidate_scores(box), self._fine.turn_margin)
+                "chosen_candidate": (choose_candidate(self._candidate_scores(box), self._fine.turn_margin,
+                                                      self._candidate_incumbent(box))
                                      if box.candidate_rewards else 0),
                 "history": list(box.history)}

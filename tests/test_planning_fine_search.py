@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sonographer.errors import ConfigError
-from sonographer.planning.fine_search import (FineSearchConfig, apply_offset, beats, choose_candidate,
+from sonographer.planning.fine_search import (FineSearchConfig, apply_offset, beats, choose_candidate, tilt_incumbent,
                                               make_fine_search, offset_pose, run_fine_search)
 from sonographer.geometry import probe_vector_from_pose
 
@@ -95,6 +95,13 @@ def test_choose_candidate_in_coarse_rank_order():
     assert choose_candidate([0.60, 0.95, 0.99], turn_margin=0.05) == 1   # 0.99 does not beat 0.95 by 0.05
     assert choose_candidate([0.60, 0.70, 0.99], turn_margin=0.05) == 2   # each switch pays the margin
     assert choose_candidate([0.7, 0.7], turn_margin=0.0) == 0            # ties: the better coarse rank
+    # From another incumbent every other candidate, in coarse-rank order, must beat it by the margin:
+    assert choose_candidate([0.82, 0.91, 0.92, 0.93], turn_margin=0.2, incumbent=2) == 2   # nobody beats 0.92 + 0.2
+    assert choose_candidate([0.95, 0.60, 0.70, 0.99], turn_margin=0.2, incumbent=1) == 0   # 0.95 > 0.80; 0.99 < 1.15
+    assert choose_candidate([0.7, 0.7, 0.7], turn_margin=0.0, incumbent=1) == 1            # ties: the incumbent
+    for bad in (-1, 4):
+        with pytest.raises(ValueError, match="incumbent"):
+            choose_candidate([0.1, 0.2, 0.3, 0.4], turn_margin=0.0, incumbent=bad)
     with pytest.raises(ValueError):
         choose_candidate([], turn_margin=0.0)
 
@@ -176,3 +183,25 @@ def test_coarse_prior_position_by_kind_loads_from_scenario_yaml(tmp_path):
     fine = load_scenario(str(path)).fine_search
     assert fine.coarse_prior_position_by_kind == {"kidney": False, "heart": True}
     assert [fine.for_kind(k).coarse_prior_position for k in ("vessel", "kidney", "heart")] == [False, False, True]
+
+
+def test_tilt_incumbent_is_the_best_ranked_candidate_with_a_tilt_the_experts_support():
+    from sonographer.planning.tilt_prior import TiltPrior
+
+    prior = TiltPrior(center_rad=0.0, scale_rad=np.radians(5.0), weight=0.05)   # +-15 deg at 3 sigmas
+    tilts = np.radians([30.0, -20.0, 5.0, 0.0])
+    assert tilt_incumbent(list(tilts), prior, 3.0) == 2          # 30 and -20 deg lie outside +-15 deg
+    assert tilt_incumbent(list(tilts), prior, 4.5) == 1          # +-22.5 deg admits -20
+    assert tilt_incumbent(list(np.radians([15.0, 0.0])), prior, 3.0) == 0   # the bound itself is inside
+    assert tilt_incumbent(list(np.radians([30.0, 25.0])), prior, 3.0) == 0  # none inside: the coarse best
+    assert tilt_incumbent(list(tilts), None, 3.0) == 0 and tilt_incumbent(list(tilts), prior, 0.0) == 0
+
+
+def test_candidate_tilt_sigmas_must_be_a_number_at_least_zero():
+    from sonographer.errors import ConfigError
+
+    assert FineSearchConfig().candidate_tilt_sigmas == 3.0
+    FineSearchConfig(candidate_tilt_sigmas=0.0).validate()
+    for bad in (-1.0, float("nan"), "3"):
+        with pytest.raises(ConfigError, match="candidate_tilt_sigmas"):
+            FineSearchConfig(candidate_tilt_sigmas=bad).validate()

@@ -157,3 +157,10 @@ def test_tilt_prior_weight_loads_from_scenario_yaml_and_bad_values_are_refused(t
     path.write_text("planner:\n  tilt_prior_weight: -0.5\n")
     with pytest.raises(SonographerError, match="tilt_prior_weight"):
         load_scenario(path)
+
+
+def test_within_bounds_the_tilt_by_scales_of_the_experts_up_to_the_sign():
+    prior = TiltPrior(center_rad=math.radians(2.0), scale_rad=math.radians(5.0), weight=0.05)
+    assert prior.within(math.radians(16.9), 3.0) and not prior.within(math.radians(17.1), 3.0)  # 2 + 15 deg
+    # -13 deg is 15 deg from the centre, but the plane it images mirrored (+13 deg) is 11 deg from it
+    assert prior.within(math.radians(-13.0), 2.5) and not prior.within(math.radians(-25.0), 3.0)

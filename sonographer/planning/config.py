@@ -200,6 +200,13 @@ class FineSearchConfig:
             axis, and none for the vessel (0 then): in the first four vessel trials of the 60-trial
             experiment a margin of 0.2 raised e_d from 0.52 / 0.10 / 0.83 / 1.98 mm to 1.63 / 2.40 /
             2.14 / 1.98 mm.
+        candidate_tilt_sigmas: the live candidate check's incumbent (the candidate the others must beat
+            by the turn margin) is the best-ranked coarse candidate whose tilt R_x lies within this many
+            scales of the experts' final tilt (the reward checkpoint's tilt prior; with the shipped models
+            +-15 deg), not simply the coarse best; 0 = the coarse best always (the rule before the
+            fourteenth session).  Default 3: at the gel-coupled default a coarse best tilted 25-30 deg
+            about an unseen organ's long axis images, and the margin kept it over upright candidates
+            (docs/planning.md, "Fourteenth session"); no recorded seen-phantom trial changes.
     """
 
     strategy: str = "pattern"
@@ -222,6 +229,7 @@ class FineSearchConfig:
     turn_margin_by_kind: dict[str, float] = field(default_factory=lambda: {"kidney": 0.2, "heart": 0.2})
     coarse_prior_position: bool = False
     coarse_prior_position_by_kind: dict[str, bool] = field(default_factory=lambda: {"kidney": True})
+    candidate_tilt_sigmas: float = 3.0
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for an unknown strategy or non-positive sizes."""
@@ -256,6 +264,10 @@ class FineSearchConfig:
                                   f"got {flag!r}")
         if self.max_corrections < 0:
             raise ConfigError(f"fine_search.max_corrections must be >= 0, got {self.max_corrections}")
+        if not (isinstance(self.candidate_tilt_sigmas, (int, float)) and math.isfinite(self.candidate_tilt_sigmas)
+                and self.candidate_tilt_sigmas >= 0):
+            raise ConfigError(f"fine_search.candidate_tilt_sigmas must be a number >= 0 (0: off), got "
+                              f"{self.candidate_tilt_sigmas!r}")
 
     def for_kind(self, kind: str) -> "FineSearchConfig":
         """This config for a phantom of ``kind`` (:attr:`sonographer.imaging.phantoms.Phantom.kind`): a

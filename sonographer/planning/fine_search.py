@@ -69,18 +69,33 @@ def beats(value: float, point: np.ndarray, incumbent_value: float, incumbent_poi
     return value > incumbent_value + margin
 
 
-def choose_candidate(live_rewards: list[float], turn_margin: float) -> int:
+def choose_candidate(live_rewards: list[float], turn_margin: float, incumbent: int = 0) -> int:
     """Index of the coarse candidate to search from, given their live rewards in coarse-rank order (best
-    smoothed pose first): a later candidate replaces the incumbent only if its live reward is higher by
-    more than ``turn_margin`` (the candidates differ mainly in orientation; margin 0: the best live
-    reward, ties to the better coarse rank)."""
+    smoothed pose first): starting from ``incumbent`` (default the coarse best, 0), every other candidate
+    in coarse-rank order replaces the incumbent only if its live reward is higher by more than
+    ``turn_margin`` (the candidates differ mainly in orientation; margin 0: the best live reward, ties to
+    the incumbent, then to the better coarse rank)."""
     if not live_rewards:
         raise ValueError("choose_candidate needs at least one live reward")
-    best = 0
-    for k in range(1, len(live_rewards)):
-        if live_rewards[k] > live_rewards[best] + turn_margin:
+    if not 0 <= incumbent < len(live_rewards):
+        raise ValueError(f"incumbent {incumbent} is not one of the {len(live_rewards)} candidates")
+    best = incumbent
+    for k in range(len(live_rewards)):
+        if k != incumbent and live_rewards[k] > live_rewards[best] + turn_margin:
             best = k
     return best
+
+
+def tilt_incumbent(candidate_tilts_rad: list[float], tilt_prior, sigmas: float) -> int:
+    """The candidate check's incumbent: the best-ranked candidate (tilts R_x in coarse-rank order, rad)
+    whose tilt is within ``sigmas`` scales of the experts' (``TiltPrior.within``); 0 when none is, when
+    there is no prior (None) or when ``sigmas`` is 0 (the coarse best, the paper's rule)."""
+    if tilt_prior is None or sigmas <= 0:
+        return 0
+    for k, rx in enumerate(candidate_tilts_rad):
+        if tilt_prior.within(rx, sigmas):
+            return k
+    return 0
 
 
 # Strategies are generators in normalised units (one unit = one grid step); they yield a point (4,) and

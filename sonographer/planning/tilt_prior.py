@@ -101,6 +101,12 @@ class TiltPrior:
         d = np.minimum(np.abs(rx - self.center_rad), np.abs(-rx - self.center_rad))
         return self.weight * (1.0 - np.exp(-0.5 * (d / self.scale_rad) ** 2))
 
+    def within(self, rx: float, sigmas: float) -> bool:
+        """Whether tilt ``rx`` (rad) lies within ``sigmas`` scales of the experts' centre, up to the sign
+        (as :meth:`penalty`): a tilt the experts' final poses support."""
+        d = min(abs(float(rx) - self.center_rad), abs(-float(rx) - self.center_rad))
+        return d <= float(sigmas) * self.scale_rad
+
     def to_report(self) -> dict:
         """Degrees at the report's edge: ``center_deg``, ``scale_deg``, ``weight``."""
         return {"center_deg": math.degrees(self.center_rad), "scale_deg": math.degrees(self.scale_rad),
