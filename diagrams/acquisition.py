@@ -333,6 +333,7 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
         "fine_coarse_prior_weight": scenario.fine_search.coarse_prior_weight,
         "fine_turn_margin": kind_fine.turn_margin,
         "fine_coarse_prior_position": kind_fine.coarse_prior_position,
+        "fine_candidate_tilt_sigmas": kind_fine.candidate_tilt_sigmas,
         "tilt_prior": h.tilt_prior.to_report() if h.tilt_prior is not None else None,
         "sweep_frames": len(sweep),
         "sweep_lines": int(len(h.path_W.lines)),

@@ -130,6 +130,7 @@ def test_short_scan_regression():
     assert r["max_force_N"] < 25.0
     assert r["safety_stopped"] is False
     assert r["fine_turn_margin"] == 0.0 and r["fine_coarse_prior_position"] is False  # the vessel's defaults
+    assert r["fine_candidate_tilt_sigmas"] == 3.0
     assert r["tilt_prior"] is None  # the stand-in scorer has no checkpoint, so no experts' tilt
     # Ten search moves plus the live checks of the other coarse candidates (R_x bands {0}, {10} deg:
     # one more) and the return to the chosen one when it was not the last checked.
