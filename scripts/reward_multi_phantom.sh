@@ -236,12 +236,17 @@ gel_decide() {  # candidate-stem baseline-stem candidate-name baseline-name repo
   done
   decide "$cn=$OUT/${c}_mi-gpsr_$a.gelval.{set}.json" "$bn=$OUT/${b}_mi-gpsr_$a.gelval.{set}.json" "$report" "$@"
 }
+gel_training_set() {  # anatomy seen-seed "ks1" base1 "ks2" base2 [record flags]: the seen phantom's 10
+  # demonstrations (9 off target) and 8 on each randomized phantom k (seed base + k), then dirs=(...) of them
+  local an=$1 seen_seed=$2 ks1=$3 base1=$4 ks2=$5 base2=$6 k; shift 6
+  [ -f "$RAND/${an}_seen/demos.json" ] || sonographer demos record --phantom "${an}_seen" --count 10 \
+    --seed "$seen_seed" --off-target 9 "$@" --rows 128 --cols 128 --station --out "$RAND/${an}_seen"
+  for k in $ks1; do record "$an" "$k" $((base1 + k)) "$@"; done
+  for k in $ks2; do record "$an" "$k" $((base2 + k)) "$@"; done
+  dirs=("$RAND/${an}_seen"); for k in $ks1 $ks2; do dirs+=("$RAND/${an}_random_$k"); done
+}
 a=vessel
-[ -f "$RAND/vessel_seen/demos.json" ] || sonographer demos record --phantom vessel_seen --count 10 --seed 0 \
-  --off-target 9 --rows 128 --cols 128 --station --out "$RAND/vessel_seen"
-for k in 0 1 2 3 4 5; do record vessel "$k" $((300 + k)); done
-for k in 6 7 8 9 10 11; do record vessel "$k" $((1000 + k)); done
-dirs=("$RAND/vessel_seen"); for k in 0 1 2 3 4 5 6 7 8 9 10 11; do dirs+=("$RAND/vessel_random_$k"); done
+gel_training_set vessel 0 "0 1 2 3 4 5" 300 "6 7 8 9 10 11" 1000
 record_set "$VAL/vessel_seen_val" vessel_seen 600
 record_set "$VAL/vessel_seen_val2" vessel_seen 800
 record_set "$VAL/vessel_seen_val3" vessel_seen 900
@@ -254,11 +259,7 @@ gel_decide gel12ens5 r12ens5 gel12 r12 "$OUT/decision_gel12_vessel.json" $sets11
 # The kidney the same way (gel12k; the protocol's addendum), shift-jittered as r12sh; gel12k won (1.8675 against
 # 1.8319) and is shipped as models/checkpoints/mi_gpsr_kidney_multi.pt.
 a=kidney
-[ -f "$RAND/kidney_seen/demos.json" ] || sonographer demos record --phantom kidney_seen --count 10 --seed 2 \
-  --off-target 9 --fan-deg 6 14 --rows 128 --cols 128 --station --out "$RAND/kidney_seen"
-for k in 0 1 3 4 5 6; do record kidney "$k" $((320 + k)) --fan-deg 6 14; done
-for k in 7 8 9 10 11 12; do record kidney "$k" $((1200 + k)) --fan-deg 6 14; done
-dirs=("$RAND/kidney_seen"); for k in 0 1 3 4 5 6 7 8 9 10 11 12; do dirs+=("$RAND/kidney_random_$k"); done
+gel_training_set kidney 2 "0 1 3 4 5 6" 320 "7 8 9 10 11 12" 1200 --fan-deg 6 14
 record_set "$VAL/kidney_seen_val" kidney_seen 602
 record_set "$VAL/kidney_seen_val2" kidney_seen 802
 for K in 40 41 42 43; do record_set "$VAL/kidney_random_${K}_48db" "kidney_random_$K" $((620 + K)) --gain-db 48; done
@@ -274,11 +275,7 @@ gel_decide gel12ksh r12sh gel12k r12sh "$OUT/decision_gel12k_kidney.json" \
 # safety stop at its third demonstration, as in the tenth session, and is skipped); gel12h won (1.9293 against
 # 1.9065) and is shipped as models/checkpoints/mi_gpsr_heart_multi.pt.
 a=heart
-[ -f "$RAND/heart_seen/demos.json" ] || sonographer demos record --phantom heart_seen --count 10 --seed 1 \
-  --off-target 9 --rows 128 --cols 128 --station --out "$RAND/heart_seen"
-for k in 0 1 2 3 4 5; do record heart "$k" $((310 + k)); done
-for k in 6 7 8 9 10 11; do record heart "$k" $((1100 + k)); done
-dirs=("$RAND/heart_seen"); for k in 0 1 2 3 4 5 6 7 8 9 10 11; do dirs+=("$RAND/heart_random_$k"); done
+gel_training_set heart 1 "0 1 2 3 4 5" 310 "6 7 8 9 10 11" 1100
 record_set "$VAL/heart_seen_val" heart_seen 601
 for K in 40 41 42 43; do record_set "$VAL/heart_random_${K}_48db" "heart_random_$K" $((610 + K)) --gain-db 48 || true; done
 record_set "$VAL/heart_seen_val2" heart_seen 801
