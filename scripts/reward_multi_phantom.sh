@@ -260,32 +260,35 @@ gel_decide gel12ens5 r12ens5 gel12 r12 "$OUT/decision_gel12_vessel.json" $sets11
 # 1.8319) and is shipped as models/checkpoints/mi_gpsr_kidney_multi.pt.
 a=kidney
 gel_training_set kidney 2 "0 1 3 4 5 6" 320 "7 8 9 10 11 12" 1200 --fan-deg 6 14
-record_set "$VAL/kidney_seen_val" kidney_seen 602
-record_set "$VAL/kidney_seen_val2" kidney_seen 802
-for K in 40 41 42 43; do record_set "$VAL/kidney_random_${K}_48db" "kidney_random_$K" $((620 + K)) --gain-db 48; done
-for K in 44 45; do record_set "$VAL/kidney_random_${K}_48db" "kidney_random_$K" $((820 + K)) --gain-db 48; done
-gel_seeds gel12k
-sonographer reward ensemble --models "$OUT/gel12kens5_mi-gpsr_kidney.pt" --shift-rows -2 -1 0 1 2 \
-  --out "$OUT/gel12ksh_mi-gpsr_kidney.pt"
-gel_calibrate gel12ksh
-gel_decide gel12ksh r12sh gel12k r12sh "$OUT/decision_gel12k_kidney.json" \
-  seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
+gel_validation8() {  # anatomy index: the kidney's and heart's eight validation sets, recorded at 3 mm (a set
+  # stopped by the safety stop has no demos.json, and the decision skips it)
+  local an=$1 i=$2 K
+  record_set "$VAL/${an}_seen_val" "${an}_seen" $((600 + i))
+  record_set "$VAL/${an}_seen_val2" "${an}_seen" $((800 + i))
+  for K in 40 41 42 43; do
+    record_set "$VAL/${an}_random_${K}_48db" "${an}_random_$K" $((600 + 10 * i + K)) --gain-db 48 || true
+  done
+  for K in 44 45; do record_set "$VAL/${an}_random_${K}_48db" "${an}_random_$K" $((800 + 10 * i + K)) --gain-db 48; done
+}
+gel_shifted() {  # tag: seeds 0-4, their ensemble shift-jittered -2..2 rows, calibrated, decided against r12sh
+  local tag=$1
+  gel_seeds "$tag"
+  sonographer reward ensemble --models "$OUT/${tag}ens5_mi-gpsr_$a.pt" --shift-rows -2 -1 0 1 2 \
+    --out "$OUT/${tag}sh_mi-gpsr_$a.pt"
+  gel_calibrate "${tag}sh"
+  gel_decide "${tag}sh" r12sh "$tag" r12sh "$OUT/decision_${tag}_$a.json" \
+    seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
+}
+gel_validation8 kidney 2
+gel_shifted gel12k
 # Fourteenth session: the heart the same way (gel12h; docs/reports/reward/fourteenth/protocol.md, addendum 1),
 # shift-jittered as its r12sh, decided on its validation sets recorded at 3 mm (heart_random_42's stops on the
 # safety stop at its third demonstration, as in the tenth session, and is skipped); gel12h won (1.9293 against
 # 1.9065) and is shipped as models/checkpoints/mi_gpsr_heart_multi.pt.
 a=heart
 gel_training_set heart 1 "0 1 2 3 4 5" 310 "6 7 8 9 10 11" 1100
-record_set "$VAL/heart_seen_val" heart_seen 601
-for K in 40 41 42 43; do record_set "$VAL/heart_random_${K}_48db" "heart_random_$K" $((610 + K)) --gain-db 48 || true; done
-record_set "$VAL/heart_seen_val2" heart_seen 801
-for K in 44 45; do record_set "$VAL/heart_random_${K}_48db" "heart_random_$K" $((810 + K)) --gain-db 48; done
-gel_seeds gel12h
-sonographer reward ensemble --models "$OUT/gel12hens5_mi-gpsr_heart.pt" --shift-rows -2 -1 0 1 2 \
-  --out "$OUT/gel12hsh_mi-gpsr_heart.pt"
-gel_calibrate gel12hsh
-gel_decide gel12hsh r12sh gel12h r12sh "$OUT/decision_gel12h_heart.json" \
-  seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
+gel_validation8 heart 1
+gel_shifted gel12h
 # ... and, for the comparison of docs/reward.md ("Fourteenth session"), PTR and GPSR with seed 0 and the shipped
 # flags on each anatomy's gel-coupled training folders (calibrated; train() also evaluates them on $SEEN's sets).
 for a in vessel kidney heart; do
