@@ -40,6 +40,7 @@ import numpy as np
 
 from sonographer.geometry import probe_pose_from_vector
 from sonographer.planning.config import FineSearchConfig
+from sonographer.planning.tilt_prior import TiltPrior
 
 def apply_offset(vector: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """Pose vector ``(x, y, z, rx, ry, rz)`` shifted by a search offset ``(dx, dy, drz, drx)`` (SI)."""
@@ -86,10 +87,10 @@ def choose_candidate(live_rewards: list[float], turn_margin: float, incumbent: i
     return best
 
 
-def tilt_incumbent(candidate_tilts_rad: list[float], tilt_prior, sigmas: float) -> int:
+def tilt_incumbent(candidate_tilts_rad: list[float], tilt_prior: TiltPrior | None, sigmas: float) -> int:
     """The candidate check's incumbent: the best-ranked candidate (tilts R_x in coarse-rank order, rad)
-    whose tilt is within ``sigmas`` scales of the experts' (``TiltPrior.within``); 0 when none is, when
-    there is no prior (None) or when ``sigmas`` is 0 (the coarse best, the paper's rule)."""
+    whose tilt is within ``sigmas`` scales of the experts' (:meth:`TiltPrior.within`); 0, the coarse
+    best, when none is, when there is no prior (None) or when ``sigmas`` is 0."""
     if tilt_prior is None or sigmas <= 0:
         return 0
     for k, rx in enumerate(candidate_tilts_rad):
