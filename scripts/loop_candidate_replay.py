@@ -4,13 +4,15 @@ Each trial of the report holds its coarse candidates in coarse-rank order with t
 penalty and pose (``coarse_candidates``) and the candidate the loop chose (``chosen_candidate``).  This
 script decides again, with :func:`sonographer.planning.fine_search.choose_candidate`, the kind's turn margin
 and the incumbent rule of ``fine_search.candidate_tilt_sigmas`` (each value of ``--sigmas``; 0 is the rule
-before the fourteenth session), the experts' tilt prior read from each anatomy's reward checkpoint.  A
+before the fourteenth session).  The margin, the tilt prior's weight and grid step come from the scenario
+the run recorded (``settings.scenario``), the experts' tilt from the reward checkpoints it recorded
+(``settings.models``; the shipped one-phantom models for anatomies it does not name, as the loop).  A
 trial whose decision is the recorded one follows the same trajectory (the decision is the only thing the
 rule changes), so its figures stand.  Prints one line per changed trial and the counts; ``--report``
 writes them as JSON.  Usage::
 
     python scripts/loop_candidate_replay.py docs/reports/loop_experiment_s13_gel.json --sigmas 0 3 \\
-        [--multi-phantom-models] [--report replay.json]
+        [--report replay.json]
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ import json
 import math
 import sys
 from pathlib import Path
+
+from sonographer.errors import SonographerError
 
 
 def replay(report: dict, sigmas: float, priors: dict, fine) -> list[dict]:
@@ -48,8 +52,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("experiment", help="a sonographer experiment JSON report")
     parser.add_argument("--sigmas", type=float, nargs="+", default=[3.0],
                         help="values of fine_search.candidate_tilt_sigmas to replay (default 3)")
-    parser.add_argument("--multi-phantom-models", action="store_true",
-                        help="read the tilt priors from the multi-phantom checkpoints (as the run did)")
     parser.add_argument("--report", help="JSON report path (refused if it exists)")
     args = parser.parse_args(argv)
     if any(not (math.isfinite(v) and v >= 0) for v in args.sigmas):
@@ -58,16 +60,17 @@ def main(argv: list[str] | None = None) -> int:
         if args.report and Path(args.report).exists():
             raise FileExistsError(f"{args.report} exists; choose another --report")
         report = json.loads(Path(args.experiment).read_text())
-        if not isinstance(report.get("trials"), list):
-            raise ValueError(f"{args.experiment} has no trials list: not a sonographer experiment report")
+        if not isinstance(report.get("trials"), list) or not isinstance(report.get("settings"), dict):
+            raise ValueError(f"{args.experiment} has no trials list or settings: not a sonographer experiment report")
         from sonographer.models.checkpoint import load_checkpoint
         from sonographer.models.scoring import default_checkpoint
-        from sonographer.planning.config import CoarsePlannerConfig, FineSearchConfig
         from sonographer.planning.tilt_prior import loop_tilt_prior
+        from sonographer.scenario import load_scenario
 
-        planner, fine = CoarsePlannerConfig(), FineSearchConfig()
+        scenario = load_scenario(report["settings"]["scenario"])
+        planner, fine, models = scenario.planner, scenario.fine_search, report["settings"].get("models") or {}
         kinds = sorted({t["anatomy"].split("_")[0] for t in report["trials"]})
-        priors = {kind: loop_tilt_prior(load_checkpoint(default_checkpoint(kind, args.multi_phantom_models)).tilt_prior,
+        priors = {kind: loop_tilt_prior(load_checkpoint(models.get(kind) or default_checkpoint(kind)).tilt_prior,
                                         planner.tilt_prior_weight, math.radians(planner.rx_step_deg))
                   for kind in kinds}
         results = []
@@ -83,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.report:
             from sonographer.reporting import write_json_report
             write_json_report(args.report, {"experiment": args.experiment, "results": results})
-    except (OSError, ValueError, KeyError, TypeError) as error:
+    except (OSError, ValueError, KeyError, TypeError, SonographerError) as error:
         print(f"loop_candidate_replay: error: {error}", file=sys.stderr)
         return 2
     return 0

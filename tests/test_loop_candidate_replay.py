@@ -25,7 +25,7 @@ def write_experiment(path):
                                candidate(0.0, 0.35, 0.0), candidate(-10.0, 0.98, 0.04)]},
         {"anatomy": "heart_seen", "phantom_yaw_deg": 0.0, "trial": 0, "chosen_candidate": 0,
          "coarse_candidates": []}]  # a failed trial without candidates is skipped
-    path.write_text(json.dumps({"trials": trials}))
+    path.write_text(json.dumps({"trials": trials, "settings": {"scenario": "default", "models": {}}}))
 
 
 def test_the_old_rule_reproduces_the_record_and_the_new_one_moves_the_tilted_incumbent(tmp_path, capsys):
@@ -41,10 +41,12 @@ def test_the_old_rule_reproduces_the_record_and_the_new_one_moves_the_tilted_inc
     assert "kidney_unseen 0 deg trial 0: recorded candidate 0, replayed 2" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("args, message", [(["missing.json"], "missing.json"), (["plain.json"], "no trials list")])
+@pytest.mark.parametrize("args, message", [(["missing.json"], "missing.json"), (["plain.json"], "no trials list"),
+                                           (["other.json"], "unknown scenario")])
 def test_bad_input_gives_one_line_errors(tmp_path, capsys, monkeypatch, args, message):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "plain.json").write_text("{}")
+    (tmp_path / "other.json").write_text(json.dumps({"trials": [], "settings": {"scenario": "nosuch"}}))
     assert load_script().main(args) == 2
     err = capsys.readouterr().err
     assert err.startswith("loop_candidate_replay: error:") and message in err

@@ -97,15 +97,19 @@ class TiltPrior:
         """Penalty (same shape as ``rx``, radians) in reward units, in [0, weight]: the smaller of the
         penalties of ``rx`` and ``-rx`` (the probe turned by 180 deg about z_I images the same plane with
         the tilt's sign flipped)."""
-        rx = np.asarray(rx, dtype=float)
-        d = np.minimum(np.abs(rx - self.center_rad), np.abs(-rx - self.center_rad))
+        d = self._distance(rx)
         return self.weight * (1.0 - np.exp(-0.5 * (d / self.scale_rad) ** 2))
 
     def within(self, rx: float, sigmas: float) -> bool:
         """Whether tilt ``rx`` (rad) lies within ``sigmas`` scales of the experts' centre, up to the sign
         (as :meth:`penalty`): a tilt the experts' final poses support."""
-        d = min(abs(float(rx) - self.center_rad), abs(-float(rx) - self.center_rad))
-        return d <= float(sigmas) * self.scale_rad
+        return bool(self._distance(rx) <= float(sigmas) * self.scale_rad)
+
+    def _distance(self, rx: np.ndarray | float) -> np.ndarray:
+        """|rx - c| or |-rx - c|, whichever is smaller (rad, same shape as ``rx``): the tilt's distance from
+        the experts' centre, up to the sign of the tilt."""
+        rx = np.asarray(rx, dtype=float)
+        return np.minimum(np.abs(rx - self.center_rad), np.abs(-rx - self.center_rad))
 
     def to_report(self) -> dict:
         """Degrees at the report's edge: ``center_deg``, ``scale_deg``, ``weight``."""
