@@ -23,6 +23,9 @@ Pair labels follow the paper: for a pair (p1, p2), ``g = 1`` when ``D(p1) > D(p2
 end, so it should get the larger reward), ``g = 0`` when ``D(p1) < D(p2)`` and ``g = 0.5`` for exact ties
 (the paper's ``>=`` would label every tie as 1; a soft label is unbiased).  The model predicts
 ``P(g = 1) = sigmoid(k_re (r2 - r1))`` and is trained with binary cross-entropy (:func:`ranking_loss`).
+Optionally (not the paper's) the labels are soft, ``g = sigmoid((D(p1) - D(p2)) / s)``: every frame's D is
+measured to its own demonstration's end pose and those end poses scatter, so a D difference smaller than
+that scatter (:func:`end_pose_scatter`) does not say which frame is nearer the plane.
 """
 
 from __future__ import annotations
@@ -180,22 +183,64 @@ def all_pairs(count: int) -> np.ndarray:
     return np.stack([i, j], axis=1).astype(np.int64)
 
 
-def spatial_pair_labels(distances: np.ndarray, pairs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def spatial_pair_labels(distances: np.ndarray, pairs: np.ndarray | None = None, label_scale: float = 0.0
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """GPSR labels for pairs of frames pooled across demonstrations.
 
     Args:
         distances: (M,) generalized distance D of every pooled frame.
         pairs: (P, 2) index pairs; all C(M, 2) pairs when None.
+        label_scale: 0 for the paper's hard labels; otherwise soft labels
+            ``g = sigmoid((D[p1] - D[p2]) / label_scale)`` (D units), so that pairs whose distances differ by
+            less than about ``label_scale`` (e.g. the experts' own end-pose scatter, below which the pose
+            label cannot order two frames; :func:`end_pose_scatter`) count as nearly ties.
 
     Returns:
-        (pairs (P, 2), g (P,) float32): 1 where D[p1] > D[p2], 0 where D[p1] < D[p2], 0.5 on ties.
+        (pairs (P, 2), g (P,) float32): hard: 1 where D[p1] > D[p2], 0 where D[p1] < D[p2], 0.5 on ties.
     """
     distances = np.asarray(distances, dtype=float)
     if pairs is None:
         pairs = all_pairs(len(distances))
+    if not (np.isfinite(label_scale) and label_scale >= 0.0):
+        raise DataError(f"label_scale must be a finite distance >= 0 (0: hard labels), got {label_scale}")
     d1, d2 = distances[pairs[:, 0]], distances[pairs[:, 1]]
+    if label_scale > 0.0:
+        from scipy.special import expit
+
+        return pairs, expit((d1 - d2) / label_scale).astype(np.float32)
     g = np.where(d1 > d2, 1.0, np.where(d1 < d2, 0.0, 0.5)).astype(np.float32)
     return pairs, g
+
+
+def end_pose_scatter(demonstrations: Sequence[np.ndarray], groups: Sequence[str], distance: GlobalDistance
+                     ) -> float:
+    """Median generalized distance D between the end poses of two demonstrations of the same group.
+
+    The experts' end poses scatter around the standard plane, and every frame's D is measured to its own
+    demonstration's end pose, so D differences below this scatter do not say which of two frames from
+    different demonstrations is nearer the plane.  A natural ``label_scale`` for :func:`spatial_pair_labels`.
+
+    Args:
+        demonstrations: per demonstration its (N_k, 4, 4) poses (any fixed reference frame, metres).
+        groups: per demonstration a group name (its phantom); only pairs within a group are compared.
+        distance: the fitted :class:`GlobalDistance` of the training data.
+
+    Returns:
+        The median D (D units) over all same-group pairs of end poses.
+    """
+    if len(demonstrations) != len(groups):
+        raise DataError(f"{len(demonstrations)} demonstrations but {len(groups)} group names")
+    ends: dict[str, list[np.ndarray]] = {}
+    for states, group in zip(demonstrations, groups):
+        states = np.asarray(states, dtype=float)
+        if not _is_pose_stack(states):
+            raise DataError(f"end_pose_scatter needs (N, 4, 4) poses; got {states.shape}")
+        ends.setdefault(group, []).append(states[-1])
+    values = [float(distance(pose_differences(a[None], b))[0])
+              for poses in ends.values() for i, a in enumerate(poses) for b in poses[i + 1:]]
+    if not values:
+        raise DataError("end_pose_scatter needs at least two demonstrations of one phantom")
+    return float(np.median(values))
 
 
 def temporal_pairs(lengths: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:

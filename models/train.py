@@ -37,7 +37,7 @@ from sonographer.models.datasets import Demonstration, PairSampler, pool_demonst
 from sonographer.models.evaluation import evaluate_demonstrations
 from sonographer.models.mine import Mine
 from sonographer.models.networks import METHODS, NetworkConfig, build_model, preprocess_images
-from sonographer.models.ranking import GlobalDistance, ranking_loss
+from sonographer.models.ranking import GlobalDistance, end_pose_scatter, ranking_loss, spatial_pair_labels
 
 
 @dataclass
@@ -49,6 +49,11 @@ class TrainConfig:
         steps: optimizer steps of the reward learning; batch_pairs: image pairs per step.
         lr: Adam learning rate of the networks; mine_lr: of the MINE statistics network.
         k_re: the ranking coefficient of GPSR and MI-GPSR (10); k_re_ptr: PTR's (1, the paper's sigmoid(r2 - r1)).
+        label_scale: GPSR / MI-GPSR: 0 for the paper's hard pair labels; otherwise soft labels
+            ``sigmoid((D1 - D2) / label_scale)`` (D units; :func:`~sonographer.models.ranking.spatial_pair_labels`).
+        label_scale_scatter: GPSR / MI-GPSR: when positive, ``label_scale`` is this multiple of the training
+            demonstrations' end-pose scatter (:func:`~sonographer.models.ranking.end_pose_scatter`, per
+            phantom), resolved when training starts and saved in the checkpoint's ``info["label_scale"]``.
         frames_per_demo: each demonstration is downsampled to this many frames (100).
         augment: apply the paper's augmentation to training images.
         augment_gain_p: probability of the display-gain augmentation (:class:`AugmentConfig`, ``gain_p``;
@@ -81,6 +86,8 @@ class TrainConfig:
     mine_lr: float = 2e-4
     k_re: float = 10.0
     k_re_ptr: float = 1.0
+    label_scale: float = 0.0
+    label_scale_scatter: float = 0.0
     frames_per_demo: int = 100
     augment: bool = True
     augment_scale: int = 2
@@ -116,6 +123,16 @@ class TrainConfig:
         if bool(self.focus_phantom) != (float(self.focus_fraction) > 0.0):
             raise ConfigError("focus_phantom and focus_fraction go together: name the phantom and give a "
                               f"fraction in (0, 1] (got {self.focus_phantom!r} and {self.focus_fraction})")
+        for name in ("label_scale", "label_scale_scatter"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"{name} must be a finite number >= 0 (0: off), got {getattr(self, name)}")
+        if self.label_scale > 0.0 and self.label_scale_scatter > 0.0:
+            raise ConfigError("give label_scale (a distance) or label_scale_scatter (a multiple of the end-pose "
+                              "scatter), not both")
+        if self.method == "ptr" and (self.label_scale > 0.0 or self.label_scale_scatter > 0.0):
+            raise ConfigError("soft pair labels (label_scale, label_scale_scatter) apply to the spatial pairs of "
+                              "gpsr and mi-gpsr; ptr's temporal pairs have no distances")
         for name in ("augment_gain_p", "augment_contact_loss_p"):
             if not 0.0 <= float(getattr(self, name)) <= 1.0:
                 raise ConfigError(f"{name} is a probability in [0, 1], got {getattr(self, name)}")
@@ -266,6 +283,16 @@ def tilt_prior_or_none(demos: Sequence[Demonstration]) -> dict | None:
         return None
 
 
+def resolve_label_scale(config: TrainConfig, train_demos: Sequence[Demonstration], distance: GlobalDistance
+                        ) -> float:
+    """The soft-label scale (D units) that ``config`` asks for: ``label_scale``, or ``label_scale_scatter``
+    times the end-pose scatter of ``train_demos`` (grouped by phantom); 0 means hard labels."""
+    if config.label_scale_scatter > 0.0:
+        scatter = end_pose_scatter([d.X_RefI for d in train_demos], [d.phantom for d in train_demos], distance)
+        return float(config.label_scale_scatter * scatter)
+    return float(config.label_scale)
+
+
 def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demonstration], out: str | Path,
                  network: NetworkConfig = NetworkConfig(), config: TrainConfig = TrainConfig(),
                  pretrain_demos: Sequence[Demonstration] | None = None, overwrite: bool = False,
@@ -296,6 +323,9 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
                         f"{', '.join(sorted({d.phantom for d in train_demos}))}")
     pooled = pool_demonstrations(train_demos, config.frames_per_demo, mode)
     distance: GlobalDistance = pooled.ranking.distance
+    label_scale = resolve_label_scale(config, train_demos, distance)
+    if label_scale > 0.0:
+        pooled.ranking.labels = spatial_pair_labels(pooled.ranking.distances, pooled.ranking.pairs, label_scale)[1]
     augment = (AugmentConfig(gain_p=config.augment_gain_p, contact_loss_p=config.augment_contact_loss_p)
                if config.augment else None)
     sampler = PairSampler(pooled, network, seed=config.seed, augment=augment, augment_scale=config.augment_scale,
@@ -321,7 +351,7 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
     base_info = {"train_demonstrations": [d.name for d in train_demos],
                  "validation_demonstrations": [d.name for d in val_demos],
                  "phantoms": sorted({d.phantom for d in train_demos}), "pairs": int(len(pooled.ranking.pairs)),
-                 "device": str(device), **(info or {})}
+                 "device": str(device), "label_scale": label_scale, **(info or {})}
 
     tilt_prior = tilt_prior_or_none(train_demos)
 

@@ -109,3 +109,38 @@ def test_ranking_loss_is_bce_and_keeps_its_gradient_on_misranked_pairs():
     # sigmoids would give 10 s (1 - s) ~= 0.066 there.
     assert r2.grad[1].item() == pytest.approx(-10 * (1 - torch.sigmoid(torch.tensor(-5.0)).item()) / 2, rel=1e-5)
     assert abs(r2.grad[1].item()) > 4.0
+
+
+def test_soft_labels_are_the_logistic_of_the_distance_difference():
+    distances = np.array([0.0, 0.01, 0.05, 0.5])
+    pairs, g = ranking.spatial_pair_labels(distances, label_scale=0.02)
+    d1, d2 = distances[pairs[:, 0]], distances[pairs[:, 1]]
+    np.testing.assert_allclose(g, 1.0 / (1.0 + np.exp(-(d1 - d2) / 0.02)), rtol=1e-6)
+    # hand-computed: D 0.01 vs 0 is half a scale apart; 0.5 vs 0 is 25 scales, a hard label
+    by_pair = {tuple(p): v for p, v in zip(pairs.tolist(), g)}
+    assert by_pair[(0, 1)] == pytest.approx(1.0 / (1.0 + math.exp(0.5)), rel=1e-6)
+    assert by_pair[(0, 3)] == pytest.approx(0.0, abs=1e-10)
+    # a zero scale is the paper's hard labels
+    _, hard = ranking.spatial_pair_labels(distances, pairs, label_scale=0.0)
+    np.testing.assert_array_equal(hard, np.where(d1 > d2, 1.0, 0.0))
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(DataError, match="label_scale"):
+            ranking.spatial_pair_labels(distances, pairs, label_scale=bad)
+
+
+def test_end_pose_scatter_is_the_median_end_to_end_distance_within_each_phantom():
+    distance = ranking.GlobalDistance(d_max=np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1]),
+                                      weights=np.array([0.5, 0, 0, 0, 0, 0]))  # D = sqrt(0.5) |x| / 0.01
+    start = probe_pose_from_vector(0.05, 0, 0, 0, 0, 0)
+    ends = [0.0, 0.001, 0.003, 0.5]  # the last phantom's only demonstration pairs with nobody
+
+    def demo(x):
+        return np.stack([start, probe_pose_from_vector(x, 0, 0, 0, 0, 0)])
+
+    scatter = ranking.end_pose_scatter([demo(x) for x in ends], ["a", "a", "a", "b"], distance)
+    # pairs within "a": |x| differences 0.001, 0.003, 0.002 m -> median 0.002 m
+    assert scatter == pytest.approx(math.sqrt(0.5) * 0.002 / 0.01, rel=1e-9)
+    with pytest.raises(DataError, match="two demonstrations of one phantom"):
+        ranking.end_pose_scatter([demo(0.0), demo(0.1)], ["a", "b"], distance)
+    with pytest.raises(DataError, match="group names"):
+        ranking.end_pose_scatter([demo(0.0)], ["a", "b"], distance)

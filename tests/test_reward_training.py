@@ -149,3 +149,37 @@ def test_an_unknown_focus_phantom_is_refused_before_training(demos, tmp_path):
     with pytest.raises(SonographerError, match="focus phantom 'kidney_seen' has no training demonstrations"):
         train_reward(demos[:3], [], tmp_path / "m.pt", NET, config, show_progress=False)
     assert not (tmp_path / "m.pt").exists()
+
+
+def test_soft_labels_from_the_end_pose_scatter_reach_the_sampler_and_the_checkpoint(demos, tmp_path):
+    from sonographer.errors import ConfigError
+    from sonographer.models.datasets import pool_demonstrations
+    from sonographer.models.ranking import end_pose_scatter
+    import sonographer.models.train as train_module
+
+    seen = []
+    original = train_module.PairSampler
+
+    def spy(pooled, *args, **kwargs):
+        seen.append(pooled.ranking.labels.copy())
+        return original(pooled, *args, **kwargs)
+
+    train_module.PairSampler = spy
+    try:
+        config = TrainConfig(method="mi-gpsr", steps=2, batch_pairs=4, val_every=2, checkpoint_every=50,
+                             label_scale_scatter=2.0)
+        result = train_reward(demos[:3], demos[3:4], tmp_path / "m.pt", NET, config, show_progress=False)
+    finally:
+        train_module.PairSampler = original
+    pooled = pool_demonstrations(demos[:3])
+    scatter = end_pose_scatter([d.X_RefI for d in demos[:3]], [d.phantom for d in demos[:3]],
+                               pooled.ranking.distance)
+    assert scatter > 0
+    assert result.checkpoint.info["label_scale"] == pytest.approx(2.0 * scatter)
+    d = pooled.ranking.distances[pooled.ranking.pairs]
+    np.testing.assert_allclose(seen[0], 1.0 / (1.0 + np.exp(-(d[:, 0] - d[:, 1]) / (2.0 * scatter))), rtol=1e-5)
+    assert 0.0 < seen[0].min() and seen[0].max() < 1.0 and not np.all(np.isin(seen[0], (0.0, 0.5, 1.0)))
+    for bad, match in (({"label_scale": -1.0}, "label_scale"), ({"label_scale": 0.1, "label_scale_scatter": 1.0},
+                       "not both"), ({"method": "ptr", "label_scale": 0.1}, "ptr")):
+        with pytest.raises(ConfigError, match=match):
+            TrainConfig(**{"method": "mi-gpsr", **bad})

@@ -56,6 +56,12 @@ def register(subparsers) -> None:
                         "phantom's demonstrations alone (e.g. the seen phantom beside randomized ones)")
     p.add_argument("--focus-fraction", type=float, default=None, metavar="F",
                    help="fraction of each batch's pairs drawn within --focus-phantom (default 0.5 when it is given)")
+    p.add_argument("--label-scale", type=float, default=None, metavar="D",
+                   help="gpsr/mi-gpsr: soft pair labels sigmoid((D1 - D2) / D) instead of the paper's hard ones "
+                        "(D units; default 0: hard)")
+    p.add_argument("--label-scale-scatter", type=float, default=None, metavar="F",
+                   help="gpsr/mi-gpsr: soft pair labels whose scale is F times the median distance D between "
+                        "two training demonstrations' end poses on the same phantom (default 0: off)")
     p.add_argument("--no-clean", action="store_true", help="skip the final-pose cleaning")
     p.add_argument("--significance", type=float, default=0.05, help="cleaning significance level (default 0.05)")
     p.add_argument("--seed", type=int, default=0)
@@ -117,7 +123,8 @@ def run_train(args) -> int:
         train_kwargs["augment_gain_p"] = args.augment_gain
     if args.augment_contact_loss is not None:
         train_kwargs["augment_contact_loss_p"] = args.augment_contact_loss
-    for name in ("steps", "pretrain_steps", "batch_pairs", "lr", "mine_extra", "mine_steps"):
+    for name in ("steps", "pretrain_steps", "batch_pairs", "lr", "mine_extra", "mine_steps", "label_scale",
+                 "label_scale_scatter"):
         if getattr(args, name) is not None:
             train_kwargs[name] = getattr(args, name)
     if args.focus_phantom is not None:
@@ -160,6 +167,8 @@ def run_train(args) -> int:
     result = train_reward(train, val, args.out, network, config, pretrain_demos=pretrain, overwrite=args.overwrite,
                           info={"cleaning": cleaning})
     best = result.checkpoint.info.get("best_validation_spearman")
+    if result.checkpoint.info.get("label_scale"):
+        print(f"soft pair labels, scale {result.checkpoint.info['label_scale']:.4g} (D units)")
     print(f"wrote {result.path} after {result.checkpoint.info['steps_done']} steps in {result.seconds:.0f} s"
           + (f"; best validation Spearman {best:.3f}" if best is not None else ""))
     if args.report:
@@ -167,6 +176,7 @@ def run_train(args) -> int:
                                         "network": network.to_dict(), "train": config.to_dict(),
                                         "train_demonstrations": [d.name for d in train],
                                         "validation_demonstrations": [d.name for d in val],
-                                        "cleaning": cleaning, "history": result.history, "seconds": result.seconds,
+                                        "cleaning": cleaning, "label_scale": result.checkpoint.info.get("label_scale"),
+                                        "history": result.history, "seconds": result.seconds,
                                         "best_validation_spearman": best})
     return 0
