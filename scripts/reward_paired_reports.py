@@ -15,6 +15,7 @@ import json
 import sys
 from pathlib import Path
 
+from sonographer.errors import SonographerError
 from sonographer.models.evaluation import paired_differences
 
 
@@ -57,10 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.report and Path(args.report).exists():
             raise ValueError(f"{args.report} exists; choose another --report (nothing was overwritten)")
         result = {"first": args.names[0], "second": args.names[1], **paired_sets(sets)}
-    except (OSError, ValueError, KeyError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    except Exception as error:  # SonographerError: the reports are not on the same demonstrations
+    except (OSError, ValueError, KeyError, SonographerError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     print(f"{args.names[1]} minus {args.names[0]}, mean +- standard error (second higher / count):")
