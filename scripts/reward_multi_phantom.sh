@@ -33,6 +33,7 @@
 # (gel12) and the kidney's (gel12k), shipped as models/checkpoints/mi_gpsr_{vessel,kidney}_multi.pt.
 # Fourteenth session (the very end): the heart's the same way (gel12h, shipped as mi_gpsr_heart_multi.pt), and
 # PTR and GPSR (seed 0) on each anatomy's gel-coupled folders for the comparison in docs/reward.md.
+# Fifteenth session: the kidney with soft pair labels (soft12k, shipped as mi_gpsr_kidney_multi.pt).
 #
 # kidney_random_2 is not used: the station's safety stop latched in its first demonstration (the
 # expert's path ran over the block's edge), so the kidney uses random phantoms 0, 1, 3, 4, 5, 6.
@@ -213,11 +214,12 @@ GEL=${GEL:-runs/s13}
 SCENARIO_FLAGS=()   # the current default scenario: 3 mm coupling
 RAND=$GEL/gel_train
 VAL=$GEL/gel_val; VAL2=$VAL; VAL3=$VAL
-gel_seeds() {  # tag: MI-GPSR seeds 0-4 on ${dirs[@]} (the shipped flags, --augment-gain 0.5) and their ensemble
-  local tag=$1 s
+gel_seeds() {  # tag [train flags]: MI-GPSR seeds 0-4 on ${dirs[@]} (the shipped flags, --augment-gain 0.5, and
+  # the extra flags) and their ensemble
+  local tag=$1 s; shift
   for s in 0 1 2 3 4; do
     sonographer train --method mi-gpsr --demos "${dirs[@]}" --out "$OUT/${tag}s${s}_mi-gpsr_$a.pt" "${FLAGS[@]}" \
-      --augment-gain 0.5 --seed "$s" --report "$OUT/${tag}s${s}_mi-gpsr_$a.train.json"
+      --augment-gain 0.5 "$@" --seed "$s" --report "$OUT/${tag}s${s}_mi-gpsr_$a.train.json"
   done
   sonographer reward ensemble --models "$OUT/${tag}"s{0,1,2,3,4}_mi-gpsr_$a.pt --out "$OUT/${tag}ens5_mi-gpsr_$a.pt"
 }
@@ -289,6 +291,17 @@ a=heart
 gel_training_set heart 1 "0 1 2 3 4 5" 310 "6 7 8 9 10 11" 1100
 gel_validation8 heart 1
 gel_shifted gel12h
+# Fifteenth session: the kidney's recipe with soft pair labels at the experts' end-pose scatter (soft12k;
+# docs/reports/reward/fifteenth/protocol.md), shift-jittered, decided against gel12k on the same eight 3 mm
+# validation sets; soft12k won (1.8817 against 1.8675) and is shipped as models/checkpoints/mi_gpsr_kidney_multi.pt.
+a=kidney
+gel_training_set kidney 2 "0 1 3 4 5 6" 320 "7 8 9 10 11 12" 1200 --fan-deg 6 14
+gel_seeds soft12k --label-scale-scatter 1
+sonographer reward ensemble --models "$OUT/soft12kens5_mi-gpsr_$a.pt" --shift-rows -2 -1 0 1 2 \
+  --out "$OUT/soft12ksh_mi-gpsr_$a.pt"
+gel_calibrate soft12ksh
+gel_decide soft12ksh gel12ksh soft12k gel12k "$OUT/decision_soft12k_$a.json" \
+  seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
 # ... and, for the comparison of docs/reward.md ("Fourteenth session"), PTR and GPSR with seed 0 and the shipped
 # flags on each anatomy's gel-coupled training folders (calibrated; train() also evaluates them on $SEEN's sets).
 for a in vessel kidney heart; do
