@@ -24,8 +24,9 @@ def _load(path: str) -> dict:
         return json.load(file)
 
 
-def _prefixed(report: dict, label: str) -> dict:
-    return {"demonstrations": [{**row, "name": f"{label}/{row['name']}"} for row in report["demonstrations"]]}
+def _prefixed(report: dict, label: str) -> list[dict]:
+    """The report's demonstration rows with names prefixed by the set's label."""
+    return [{**row, "name": f"{label}/{row['name']}"} for row in report["demonstrations"]]
 
 
 def paired_sets(sets: list[tuple[str, str, str]]) -> dict:
@@ -34,8 +35,8 @@ def paired_sets(sets: list[tuple[str, str, str]]) -> dict:
     for label, first_path, second_path in sets:
         first, second = _load(first_path), _load(second_path)
         per_set[label] = paired_differences(first, second)["overall"]
-        first_all += _prefixed(first, label)["demonstrations"]
-        second_all += _prefixed(second, label)["demonstrations"]
+        first_all += _prefixed(first, label)
+        second_all += _prefixed(second, label)
     pooled = paired_differences({"demonstrations": first_all}, {"demonstrations": second_all})
     return {"sets": per_set, "pooled": pooled["overall"], "demonstrations": pooled["demonstrations"]}
 
