@@ -151,7 +151,7 @@ def test_an_unknown_focus_phantom_is_refused_before_training(demos, tmp_path):
     assert not (tmp_path / "m.pt").exists()
 
 
-def test_soft_labels_from_the_end_pose_scatter_reach_the_sampler_and_the_checkpoint(demos, tmp_path):
+def test_soft_labels_from_the_end_pose_scatter_reach_the_sampler_and_the_checkpoint(demos, tmp_path, monkeypatch):
     from sonographer.errors import ConfigError
     from sonographer.models.datasets import pool_demonstrations
     from sonographer.models.ranking import end_pose_scatter
@@ -164,13 +164,10 @@ def test_soft_labels_from_the_end_pose_scatter_reach_the_sampler_and_the_checkpo
         seen.append(pooled.ranking.labels.copy())
         return original(pooled, *args, **kwargs)
 
-    train_module.PairSampler = spy
-    try:
-        config = TrainConfig(method="mi-gpsr", steps=2, batch_pairs=4, val_every=2, checkpoint_every=50,
-                             label_scale_scatter=2.0)
-        result = train_reward(demos[:3], demos[3:4], tmp_path / "m.pt", NET, config, show_progress=False)
-    finally:
-        train_module.PairSampler = original
+    monkeypatch.setattr(train_module, "PairSampler", spy)
+    config = TrainConfig(method="mi-gpsr", steps=2, batch_pairs=4, val_every=2, checkpoint_every=50,
+                         label_scale_scatter=2.0)
+    result = train_reward(demos[:3], demos[3:4], tmp_path / "m.pt", NET, config, show_progress=False)
     pooled = pool_demonstrations(demos[:3])
     scatter = end_pose_scatter([d.X_RefI for d in demos[:3]], [d.phantom for d in demos[:3]],
                                pooled.ranking.distance)
