@@ -319,7 +319,13 @@ class KidneyPhantom(OrganPhantom):
         cortex_m: cortex thickness, metres.
         sinus_fraction: semi-axes of the central sinus (fat) as a fraction of the bean's.
         hilum_radius_fraction: radius of the hilum notch as a fraction of the half width.
+
+    The sinus is centred ``SINUS_OFFSET_FRACTION`` of the half width toward the hilum (+y_O), so the
+    standard plane (y_O = 0) cuts it only near its edge: see ``sinus_margin_m``.
     """
+
+    SINUS_OFFSET_FRACTION = 0.35
+    """Offset of the sinus's centre toward the hilum (+y_O), as a fraction of the half width."""
 
     semi_axes_m: tuple[float, float, float] = (0.028, 0.016, 0.013)
     cortex_m: float = 0.0045
@@ -333,8 +339,15 @@ class KidneyPhantom(OrganPhantom):
         bean = (_ellipsoid_radius2(q, (0.0, 0.0, 0.0), tuple(a)) <= 1.0) & ~notch
         inner = _ellipsoid_radius2(q, (0.0, 0.0, 0.0), tuple(np.maximum(a - self.cortex_m, 1e-4))) <= 1.0
         sinus_axes = tuple(self.sinus_fraction * a * np.array([1.0, 1.0, 0.9]))
-        sinus = _ellipsoid_radius2(q, (0.0, 0.35 * a[1], 0.0), sinus_axes) <= 1.0
+        sinus = _ellipsoid_radius2(q, (0.0, self.SINUS_OFFSET_FRACTION * a[1], 0.0), sinus_axes) <= 1.0
         return [("cortex", bean), ("medulla", bean & inner), ("sinus", bean & inner & sinus)]
+
+    @property
+    def sinus_margin_m(self) -> float:
+        """How far the standard plane (y_O = 0) lies inside the sinus's edge along y_O, metres:
+        ``(sinus_fraction - SINUS_OFFSET_FRACTION) x half width``; negative when the plane misses the sinus.
+        A probe moved more than this across the plane, away from the hilum, shows no sinus."""
+        return float((self.sinus_fraction - self.SINUS_OFFSET_FRACTION) * self.semi_axes_m[1])
 
 
 @dataclass(frozen=True)
