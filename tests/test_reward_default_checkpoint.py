@@ -38,7 +38,7 @@ def test_default_checkpoint_prefers_the_standard_plane(anatomy):
 MULTI_PHANTOM_RECIPES = {  # anatomy: (phantoms trained on, member row shifts) of the shipped ensembles
     "vessel": (13, None),                    # seen + 12 randomized phantoms, unshifted (thirteenth session: on 3 mm recordings)
     "heart": (13, [-2, -1, 0, 1, 2]),        # fourteenth session: the tenth's shift-jittered recipe on 3 mm recordings
-    "kidney": (13, [-2, -1, 0, 1, 2]),       # thirteenth session: on 3 mm recordings
+    "kidney": (19, [-2, -1, 0, 1, 2]),       # sixteenth session: six small-sinus-margin phantoms added (margin18k)
 }
 
 
