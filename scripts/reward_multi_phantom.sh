@@ -296,12 +296,17 @@ gel_shifted gel12h
 # validation sets; soft12k won (1.8817 against 1.8675) and is shipped as models/checkpoints/mi_gpsr_kidney_multi.pt.
 a=kidney
 gel_training_set kidney 2 "0 1 3 4 5 6" 320 "7 8 9 10 11 12" 1200 --fan-deg 6 14
-gel_seeds soft12k --label-scale-scatter 1
-sonographer reward ensemble --models "$OUT/soft12kens5_mi-gpsr_$a.pt" --shift-rows -2 -1 0 1 2 \
-  --out "$OUT/soft12ksh_mi-gpsr_$a.pt"
-gel_calibrate soft12ksh
-gel_decide soft12ksh gel12ksh soft12k gel12k "$OUT/decision_soft12k_$a.json" \
-  seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
+soft_kidney() {  # tag baseline: soft pair labels (--label-scale-scatter 1), seeds 0-4 on ${dirs[@]}, their
+  # ensemble shift-jittered -2..2 rows, calibrated, decided against the baseline on the eight 3 mm sets
+  local tag=$1 base=$2
+  gel_seeds "$tag" --label-scale-scatter 1
+  sonographer reward ensemble --models "$OUT/${tag}ens5_mi-gpsr_$a.pt" --shift-rows -2 -1 0 1 2 \
+    --out "$OUT/${tag}sh_mi-gpsr_$a.pt"
+  gel_calibrate "${tag}sh"
+  gel_decide "${tag}sh" "${base}sh" "$tag" "$base" "$OUT/decision_${tag}_$a.json" \
+    seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
+}
+soft_kidney soft12k gel12k
 # Sixteenth session: soft12k's recipe plus six small-sinus-margin kidneys of the same randomized family (margin18k;
 # docs/reports/reward/sixteenth/protocol.md; the seeds are the first six K >= 50 with a sinus margin <= 0.6 mm,
 # python scripts/kidney_sinus_margins.py --first 50 --last 60), decided against soft12k on the same eight
@@ -309,12 +314,7 @@ gel_decide soft12ksh gel12ksh soft12k gel12k "$OUT/decision_soft12k_$a.json" \
 a=kidney
 gel_training_set kidney 2 "0 1 3 4 5 6" 320 "7 8 9 10 11 12" 1200 --fan-deg 6 14
 for k in 51 52 54 55 57 58; do record kidney "$k" $((1400 + k)) --fan-deg 6 14; dirs+=("$RAND/kidney_random_$k"); done
-gel_seeds margin18k --label-scale-scatter 1
-sonographer reward ensemble --models "$OUT/margin18kens5_mi-gpsr_$a.pt" --shift-rows -2 -1 0 1 2 \
-  --out "$OUT/margin18ksh_mi-gpsr_$a.pt"
-gel_calibrate margin18ksh
-gel_decide margin18ksh soft12ksh margin18k soft12k "$OUT/decision_margin18k_$a.json" \
-  seen_val random_40_48db random_41_48db random_42_48db random_43_48db seen_val2 random_44_48db random_45_48db
+soft_kidney margin18k soft12k
 # ... and, for the comparison of docs/reward.md ("Fourteenth session"), PTR and GPSR with seed 0 and the shipped
 # flags on each anatomy's gel-coupled training folders (calibrated; train() also evaluates them on $SEEN's sets).
 for a in vessel kidney heart; do
