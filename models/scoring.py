@@ -38,9 +38,10 @@ DEFAULT_CHECKPOINTS = {"vessel": "mi_gpsr_vessel.pt", "heart": "mi_gpsr_heart.pt
 MULTI_PHANTOM_CHECKPOINTS = {"vessel": "mi_gpsr_vessel_multi.pt", "heart": "mi_gpsr_heart_multi.pt",
                              "kidney": "mi_gpsr_kidney_multi.pt"}
 """MI-GPSR trained on the seen phantom and twelve randomized phantoms of each anatomy (six until the tenth
-session) with the display-gain augmentation, five-seed ensembles (the heart's and kidney's shift-jittered:
-each network scores the image shifted by -2..2 rows; ``scripts/reward_multi_phantom.sh``; docs/reward.md,
-"Seventh" to "Tenth session"): better on unseen phantoms."""
+session; the kidney's eighteen since the sixteenth, with soft pair labels) with the display-gain augmentation,
+five-seed ensembles (the heart's and kidney's shift-jittered: each network scores the image shifted by -2..2
+rows; ``scripts/reward_multi_phantom.sh``; docs/reward.md, "Seventh" to "Sixteenth session"): better on
+unseen phantoms."""
 
 
 def default_checkpoint(anatomy: str = "vessel", multi_phantom: bool = False) -> Path:
