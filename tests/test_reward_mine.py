@@ -16,9 +16,16 @@ def test_donsker_varadhan_uses_logsumexp_and_does_not_overflow():
     assert donsker_varadhan(torch.zeros(4), torch.zeros(4)).item() == pytest.approx(0.0)
 
 
-def test_statistics_network_output_is_linear():
+def test_statistics_network_output_is_unbounded():
+    # The DV bound needs T(x, y) free to take any real value: a squashing output layer would cap the
+    # estimate.  Pushing the output bias moves T by exactly that amount, far outside [-1, 1].
     mine = Mine(2, 2, hidden=(8,))
-    assert isinstance(mine.statistics.net[-1], torch.nn.Linear)
+    x, y = torch.randn(16, 2), torch.randn(16, 2)
+    with torch.no_grad():
+        before = mine.statistics(x, y)
+        mine.statistics.net[-1].bias += 50.0
+        after = mine.statistics(x, y)
+    assert torch.allclose(after - before, torch.full_like(before, 50.0), atol=1e-4)
 
 
 def test_moving_average_and_corrected_gradient():

@@ -114,10 +114,15 @@ def test_press_report_keys_and_html_replay(tmp_path, capsys):
 
 
 def test_bench_station_reports_median_real_time_factor(tmp_path):
+    import statistics
+
     report = tmp_path / "bench.json"
-    assert main(["bench", "station", "--runs", "1", "--duration", "0.5", "--report", str(report)]) == 0
+    assert main(["bench", "station", "--runs", "3", "--duration", "0.3", "--report", str(report)]) == 0
     data = json.loads(report.read_text())
-    assert data["real_time_factor"] == pytest.approx(data["real_time_factors"][0]) and data["real_time_factor"] > 0
+    factors = data["real_time_factors"]
+    assert len(factors) == 3 and all(f > 0 for f in factors)
+    assert data["real_time_factor"] == pytest.approx(statistics.median(factors))
+    assert min(factors) <= data["real_time_factor"] <= max(factors)
 
 
 def test_diagram_png_and_dot(tmp_path):

@@ -1,4 +1,4 @@
-"""The press scenario end to end: the issue's "Done when" numbers, fault cases, rotations, regression.
+"""The press scenario end to end: force, pose and tilt targets, fault cases, rotations, regression.
 
 One simulation per module-scoped fixture; every assertion on a run shares it.
 """
@@ -20,7 +20,12 @@ REGRESSION_FILE = Path(__file__).parent / "data" / "station_press_regression.jso
 
 @pytest.fixture(scope="module")
 def press_slide():
-    return RunPress(load_scenario(), PRESS_SLIDE)
+    import time
+
+    start_wall, start_cpu = time.perf_counter(), time.process_time()
+    result = RunPress(load_scenario(), PRESS_SLIDE)
+    result.measured_outside = (time.perf_counter() - start_wall, time.process_time() - start_cpu)
+    return result
 
 
 @pytest.fixture(scope="module")
@@ -61,15 +66,17 @@ def test_slide_40mm_at_10mm_per_s_keeps_force_pose_and_tilt(press_slide):
 
 
 def test_speed_figures_are_consistent_with_the_simulated_time(press_slide):
-    # The speed target (real-time factor >= 1) is measured by `sonographer bench station`, not here: a timed
-    # unit test fails on a slower or loaded machine (its CPU-time factor, above 1 in earlier sessions, was 0.65
-    # on 2026-12-18 with four jobs on two slower cores).  What this test pins is that the report's figures are
-    # what they claim.
+    # The speed target (real-time factor >= 1) is measured by `sonographer bench station`, not here: a
+    # timed unit test fails on a slower or loaded machine.  What this test pins is that the report's times
+    # are the run's own: the simulated time ends at the last logged sample, and the wall and CPU times
+    # the report gives lie within what the test measured around the whole call (which also builds the
+    # diagram), so a report that timed the wrong thing, or nothing, fails.
     r = press_slide.report
+    wall_outside, cpu_outside = press_slide.measured_outside
     assert r["sim_time_s"] == pytest.approx(press_slide.t[-1], abs=0.01)
-    assert r["cpu_time_s"] > 0 and r["wall_time_s"] > 0
-    assert r["cpu_real_time_factor"] == pytest.approx(r["sim_time_s"] / r["cpu_time_s"])
-    assert r["real_time_factor"] == pytest.approx(r["sim_time_s"] / r["wall_time_s"])
+    assert 0.3 * wall_outside < r["wall_time_s"] <= wall_outside
+    assert 0.3 * cpu_outside < r["cpu_time_s"] <= cpu_outside + 0.05
+    assert r["real_time_factor"] * r["wall_time_s"] == pytest.approx(r["sim_time_s"], rel=1e-6)
 
 
 def test_joint_limits_respected(press_slide):
