@@ -35,17 +35,17 @@ def test_default_checkpoint_prefers_the_standard_plane(anatomy):
     assert r[0] > 0.7 and r[0] > r[1:].max() + 0.2, r
 
 
-MULTI_PHANTOM_RECIPES = {  # anatomy: (phantoms trained on, member row shifts) of the shipped ensembles
-    "vessel": (13, None),                    # seen + 12 randomized phantoms, unshifted (thirteenth session: on 3 mm recordings)
-    "heart": (13, [-2, -1, 0, 1, 2]),        # fourteenth session: the tenth's shift-jittered recipe on 3 mm recordings
-    "kidney": (19, [-2, -1, 0, 1, 2]),       # sixteenth session: six small-sinus-margin phantoms added (margin18k)
+MULTI_PHANTOM_RECIPES = {  # anatomy: (phantoms trained on, member row shifts); models/recipes/*_multi.yaml
+    "vessel": (13, None),                    # seen + 12 randomized phantoms, unshifted
+    "heart": (13, [-2, -1, 0, 1, 2]),        # seen + 12 randomized phantoms, shift-jittered
+    "kidney": (19, [-2, -1, 0, 1, 2]),       # seen + 12 randomized + 6 small-sinus-margin kidneys, shift-jittered
 }
 
 
 @pytest.mark.parametrize("anatomy", sorted(DEFAULT_CHECKPOINTS))
 def test_multi_phantom_checkpoint_prefers_the_unseen_phantoms_standard_plane(anatomy):
     """The multi-phantom ensemble (the seen and randomized phantoms at 66 dB, display-gain augmentation
-    p = 0.5; seeds 0-4; docs/reward.md) on the unseen phantom at 48 dB."""
+    p = 0.5; seeds 0-4; models/recipes/mi_gpsr_<anatomy>_multi.yaml) on the unseen phantom at 48 dB."""
     from sonographer.models.checkpoint import load_checkpoint
 
     path = default_checkpoint(anatomy, multi_phantom=True)
