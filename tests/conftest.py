@@ -1,6 +1,5 @@
 """Shared test set-up: one torch thread (two are 30-100x slower on a shared 2-core machine)."""
 
-import importlib.util
 import os
 from pathlib import Path
 
@@ -15,17 +14,6 @@ try:
     torch.set_num_threads(1)
 except ImportError:  # pragma: no cover
     pass
-
-
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
-
-
-def load_script(name: str):
-    """The module ``scripts/<name>.py`` (scripts are not a package), loaded afresh."""
-    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def record_quick_demos(folder: Path, phantom: str, seed: int, **config) -> Path:
