@@ -37,11 +37,10 @@ DEFAULT_CHECKPOINTS = {"vessel": "mi_gpsr_vessel.pt", "heart": "mi_gpsr_heart.pt
 
 MULTI_PHANTOM_CHECKPOINTS = {"vessel": "mi_gpsr_vessel_multi.pt", "heart": "mi_gpsr_heart_multi.pt",
                              "kidney": "mi_gpsr_kidney_multi.pt"}
-"""MI-GPSR trained on the seen phantom and twelve randomized phantoms of each anatomy (six until the tenth
-session; the kidney's eighteen since the sixteenth, with soft pair labels) with the display-gain augmentation,
-five-seed ensembles (the heart's and kidney's shift-jittered: each network scores the image shifted by -2..2
-rows; ``scripts/reward_multi_phantom.sh``; docs/reward.md, "Seventh" to "Sixteenth session"): better on
-unseen phantoms."""
+"""MI-GPSR trained on the seen phantom and twelve randomized phantoms of each anatomy (the kidney's
+eighteen, with soft pair labels) with the display-gain augmentation, five-seed ensembles (the heart's and
+kidney's shift-jittered: each network scores the image shifted by -2..2 rows), calibrated; better on
+unseen phantoms.  Their recipes are ``models/recipes/<stem>.yaml`` (docs/recipes.md)."""
 
 
 def default_checkpoint(anatomy: str = "vessel", multi_phantom: bool = False) -> Path:
@@ -54,8 +53,9 @@ def default_checkpoint(anatomy: str = "vessel", multi_phantom: bool = False) -> 
         raise SonographerError(f"no default reward checkpoint for {anatomy!r}; shipped: {', '.join(table)}")
     path = CHECKPOINT_DIR / table[anatomy]
     if not path.is_file():
-        maker = "scripts/reward_multi_phantom.sh" if multi_phantom else "scripts/make_default_checkpoint.sh"
-        raise SonographerError(f"the default {anatomy} checkpoint {path} is missing; make it with {maker}")
+        recipe = f"models/recipes/{Path(table[anatomy]).stem}.yaml"
+        raise SonographerError(f"the default {anatomy} checkpoint {path} is missing; make it with "
+                               f"python scripts/make_checkpoint.py {recipe}")
     return path
 
 
