@@ -7,7 +7,7 @@ import pytest
 
 from sonographer.tracked.compounding import CompoundingConfig, compound, output_grid
 from sonographer.tracked.holes import fill_holes
-from sonographer.tracked.plus_config import HoleFillingElement
+from sonographer.tracked.compounding_config import HoleFillingElement
 from sonographer.tracked.sequence import TrackedSequence
 
 MM = 1e-3
@@ -215,7 +215,7 @@ def test_fan_clipping_limits_what_is_pasted():
 
 
 def test_plus_config_written_reads_back_as_the_same_compounding_config(tmp_path):
-    from sonographer.tracked.compounding import config_from_plus, plus_settings
+    from sonographer.tracked.plus_config import config_from_plus, plus_settings
     from sonographer.tracked.plus_config import read_plus_config, write_plus_config
 
     config = CompoundingConfig(

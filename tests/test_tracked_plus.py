@@ -1,9 +1,9 @@
 """Against the PLUS toolkit's own reconstructions of the real spine-phantom sweep (../shared/data/plus).
 
-These are the targets of issue 4: PLUS's grid (same size, origin within 0.01 mm), LN_MAXI >= 99.0 %
-identical voxels and >= 99.5 % within +-2 grey levels, NN_MEAN >= 97 % within +-2, and a compounding
-time that shows the work is vectorized.  The reconstructor replays PLUS's fixed-point arithmetic, so
-both configs currently agree on every voxel; the thresholds are the issue's.
+The targets: PLUS's grid (same size, origin within 0.01 mm), LN_MAXI >= 99.0 % identical voxels and
+>= 99.5 % within +-2 grey levels, NN_MEAN >= 97 % within +-2, and a compounding time that shows the
+work is vectorized.  The reconstructor replays PLUS's fixed-point arithmetic, so both configs currently
+agree on every voxel; the thresholds leave room for other arithmetic.
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from sonographer.cli import main
-from sonographer.tracked.compounding import compound, config_from_plus
+from sonographer.tracked.compounding import compound
+from sonographer.tracked.plus_config import config_from_plus
 from sonographer.tracked.sequence import read_sequence
 from sonographer.tracked.volume import compare_volumes, read_volume
 
@@ -32,7 +33,7 @@ CASES = {
 
 @functools.lru_cache(maxsize=None)
 def _reconstruct(folder: str, case: str):
-    """(our volume, PLUS's volume, seconds to compound); computed once per session."""
+    """(our volume, PLUS's volume, seconds to compound); computed once per test run."""
     config_name, reference_name = CASES[case]
     folder = Path(folder)
     seq = read_sequence(folder / SWEEP, config=folder / config_name)
@@ -68,7 +69,7 @@ def test_nn_mean_with_stick_hole_filling_matches_plus(plus_data_dir):
 
 
 def test_compounding_is_vectorized(plus_data_dir):
-    # The issue's figure is <= 2 s on a quiet machine (see docs/tracked.md for measured values); a
+    # The target is <= 2 s on a quiet machine (`sonographer bench compound`) (see docs/tracked.md for measured values); a
     # per-pixel Python loop over 21 x 820 x 616 pixels would take minutes, so a loose bound here
     # catches that without failing on a loaded 2-core CI machine.
     _, _, seconds = _reconstruct(str(plus_data_dir), "LN_MAXI")

@@ -79,7 +79,7 @@ def register_bench(bench_subparsers) -> None:
 
 
 def _hole_filling(method: str, from_config):
-    from sonographer.tracked.plus_config import HoleFillingElement
+    from sonographer.tracked.compounding_config import HoleFillingElement
 
     if method == "config":
         return from_config
@@ -94,7 +94,8 @@ def _hole_filling(method: str, from_config):
 
 def build_config(args, device_set):
     """The compounding config from the PLUS config (if any) and the command-line overrides."""
-    from sonographer.tracked.compounding import CompoundingConfig, config_from_plus
+    from sonographer.tracked.compounding_config import CompoundingConfig
+    from sonographer.tracked.plus_config import config_from_plus
 
     if device_set is not None and device_set.reconstruction is not None:
         config = config_from_plus(device_set)
@@ -228,7 +229,8 @@ def run_bench_command(args) -> int:
     """Handler of ``sonographer bench compound``."""
     from sonographer.errors import SonographerError
     from sonographer.reporting import check_output_path, write_json_report
-    from sonographer.tracked.compounding import compound, config_from_plus
+    from sonographer.tracked.compounding import compound
+    from sonographer.tracked.plus_config import config_from_plus
     from sonographer.tracked.sequence import read_sequence
     from sonographer.tracked.volume import compare_volumes, read_volume
 

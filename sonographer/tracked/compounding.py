@@ -21,22 +21,27 @@ rule for rule, but vectorized with numpy (one pass per frame, no per-pixel Pytho
 - **Hole filling** (:mod:`sonographer.tracked.holes`): voxels PLUS's accumulation buffer marks empty
   are filled by STICK, DISTANCE_WEIGHT_INVERSE, NEAREST_NEIGHBOR or GAUSSIAN elements, tried in order.
 
+Configuration: :class:`~sonographer.tracked.compounding_config.CompoundingConfig`, a plain dataclass in SI
+units.  This module reads no file: a PLUS device-set XML becomes a ``CompoundingConfig`` in
+:mod:`sonographer.tracked.plus_config` (``config_from_plus``, and ``plus_settings`` for the way back).
+
 Units: the sequence's poses are SI metres; ``spacing_m`` is metres; voxel indices are unit-free.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
-from typing import Any
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sonographer.errors import ConfigError, DataError
-from sonographer.tracked.plus_config import (HoleFillingElement, PlusDeviceSet, VolumeReconstructionSettings,
-                                             read_plus_config)
-from sonographer.tracked.sequence import TrackedSequence
+from sonographer.errors import DataError
+from sonographer.tracked.compounding_config import CompoundingConfig
 from sonographer.tracked.volume import Volume
+
+if TYPE_CHECKING:  # the sequence module is the file-reading side (it reads PLUS XML); the core only needs its type
+    from sonographer.tracked.sequence import TrackedSequence
 
 FIXED_BITS = 14
 FIXED_ONE = 1 << FIXED_BITS
@@ -46,133 +51,6 @@ MIN_SPLAT_WEIGHT = FIXED_ONE // 8
 ACC_MULTIPLIER = 256
 ACC_MAXIMUM = 65535
 ACC_THRESHOLD = ACC_MAXIMUM - ACC_MULTIPLIER
-INTERPOLATIONS = ("linear", "nearest")
-COMPOUNDINGS = ("mean", "maximum", "latest")
-
-
-@dataclass(frozen=True)
-class CompoundingConfig:
-    """How to compound a sweep (SI units; PLUS's names in brackets).
-
-    Attributes:
-        spacing_m: (dx, dy, dz) voxel size, metres [OutputSpacing].
-        interpolation: ``"linear"`` (trilinear splat) or ``"nearest"`` [Interpolation].
-        compounding: ``"mean"``, ``"maximum"`` or ``"latest"`` [CompoundingMode].
-        clip_origin_px / clip_size_px: clip rectangle (col, row) origin and size in pixels, or None
-            for the whole image [ClipRectangleOrigin/Size].
-        hole_filling: hole-filling elements tried in order; empty for none [FillHoles, HoleFilling].
-        output_origin_m / output_size: an explicit grid (origin (3,) metres, size (nx, ny, nz)) instead
-            of the automatic one [OutputOrigin, OutputExtent].
-        skip_interval: use every n-th frame [SkipInterval].
-        pixel_rejection_threshold: pixels darker than this grey level are not pasted, or None
-            [PixelRejectionThreshold].
-        fan_angles_deg: (left, right) fan edge angles for curvilinear images, or None for no fan
-            clipping [FanAnglesDeg]; with ``fan_origin_px`` (col, row) [FanOriginPixel] and the radii
-            ``fan_radius_start_px`` / ``fan_radius_stop_px`` [FanRadiusStartPixel / StopPixel].
-    """
-
-    spacing_m: tuple[float, float, float] = (5e-4, 5e-4, 5e-4)
-    interpolation: str = "linear"
-    compounding: str = "maximum"
-    clip_origin_px: tuple[int, int] | None = None
-    clip_size_px: tuple[int, int] | None = None
-    hole_filling: tuple[HoleFillingElement, ...] = ()
-    output_origin_m: tuple[float, float, float] | None = None
-    output_size: tuple[int, int, int] | None = None
-    skip_interval: int = 1
-    pixel_rejection_threshold: float | None = None
-    fan_angles_deg: tuple[float, float] | None = None
-    fan_origin_px: tuple[float, float] = (0.0, 0.0)
-    fan_radius_start_px: float = 0.0
-    fan_radius_stop_px: float = 500.0
-
-    def __post_init__(self) -> None:
-        spacing = np.asarray(self.spacing_m, dtype=float)
-        if spacing.shape != (3,) or not np.all(np.isfinite(spacing)) or np.any(spacing <= 0):
-            raise ConfigError(f"compounding spacing must be 3 positive lengths, got {self.spacing_m}")
-        if self.interpolation not in INTERPOLATIONS:
-            raise ConfigError(f"interpolation {self.interpolation!r}; use one of {', '.join(INTERPOLATIONS)}")
-        if self.compounding not in COMPOUNDINGS:
-            raise ConfigError(f"compounding {self.compounding!r}; use one of {', '.join(COMPOUNDINGS)}")
-        if (self.clip_origin_px is None) != (self.clip_size_px is None):
-            raise ConfigError("give both clip_origin_px and clip_size_px, or neither")
-        if (self.output_origin_m is None) != (self.output_size is None):
-            raise ConfigError("give both output_origin_m and output_size, or neither")
-        if self.skip_interval < 1:
-            raise ConfigError(f"skip_interval must be >= 1, got {self.skip_interval}")
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-friendly description (mm for lengths, as reports use)."""
-        return {
-            "spacing_mm": [1000.0 * s for s in self.spacing_m], "interpolation": self.interpolation,
-            "compounding": self.compounding,
-            "clip_origin_px": None if self.clip_origin_px is None else list(self.clip_origin_px),
-            "clip_size_px": None if self.clip_size_px is None else list(self.clip_size_px),
-            "hole_filling": [e.__dict__ for e in self.hole_filling], "skip_interval": self.skip_interval,
-            "pixel_rejection_threshold": self.pixel_rejection_threshold,
-            "fan_angles_deg": None if self.fan_angles_deg is None else list(self.fan_angles_deg),
-            "fan_origin_px": list(self.fan_origin_px), "fan_radius_start_px": self.fan_radius_start_px,
-            "fan_radius_stop_px": self.fan_radius_stop_px,
-        }
-
-
-def plus_settings(config: CompoundingConfig, image_frame: str = "Image",
-                  reference_frame: str = "Reference") -> VolumeReconstructionSettings:
-    """The PLUS ``VolumeReconstruction`` settings (mm, pixels) equivalent to ``config``."""
-    grid_origin = grid_extent = None
-    if config.output_origin_m is not None:
-        grid_origin = np.asarray(config.output_origin_m) * 1000.0
-        grid_extent = np.array([0, config.output_size[0] - 1, 0, config.output_size[1] - 1,
-                                0, config.output_size[2] - 1])
-    return VolumeReconstructionSettings(
-        output_spacing_mm=np.asarray(config.spacing_m) * 1000.0,
-        clip_rectangle_origin_px=None if config.clip_origin_px is None else np.asarray(config.clip_origin_px),
-        clip_rectangle_size_px=None if config.clip_size_px is None else np.asarray(config.clip_size_px),
-        interpolation=config.interpolation, compounding=config.compounding,
-        fill_holes=bool(config.hole_filling), hole_filling=list(config.hole_filling),
-        output_origin_mm=grid_origin, output_extent=grid_extent, image_frame=image_frame,
-        reference_frame=reference_frame, skip_interval=config.skip_interval,
-        pixel_rejection_threshold=config.pixel_rejection_threshold,
-        fan_angles_deg=None if config.fan_angles_deg is None else np.asarray(config.fan_angles_deg),
-        fan_origin_px=np.asarray(config.fan_origin_px), fan_radius_start_px=config.fan_radius_start_px,
-        fan_radius_stop_px=config.fan_radius_stop_px)
-
-
-def config_from_plus(device_set: PlusDeviceSet | str, **overrides: Any) -> CompoundingConfig:
-    """A :class:`CompoundingConfig` from a PLUS config's VolumeReconstruction element (mm -> m).
-
-    ``overrides`` replace single fields (e.g. ``interpolation="nearest"``).
-    """
-    if not isinstance(device_set, PlusDeviceSet):
-        device_set = read_plus_config(device_set)
-    settings = device_set.reconstruction
-    if settings is None:
-        raise ConfigError(f"{device_set.path}: no VolumeReconstruction element")
-    origin = settings.clip_rectangle_origin_px
-    size = settings.clip_rectangle_size_px
-    clip = origin is not None and size is not None and np.all(size > 0)
-    grid_origin = settings.output_origin_mm
-    grid_size = None
-    if grid_origin is not None and settings.output_extent is not None:
-        extent = settings.output_extent
-        grid_origin = grid_origin + extent[0::2] * settings.output_spacing_mm
-        grid_size = tuple(int(v) for v in extent[1::2] - extent[0::2] + 1)
-    else:
-        grid_origin = None
-    config = CompoundingConfig(
-        spacing_m=tuple(float(v) / 1000.0 for v in settings.output_spacing_mm),
-        interpolation=settings.interpolation, compounding=settings.compounding,
-        clip_origin_px=tuple(int(v) for v in origin) if clip else None,
-        clip_size_px=tuple(int(v) for v in size) if clip else None,
-        hole_filling=tuple(settings.hole_filling) if settings.fill_holes else (),
-        output_origin_m=None if grid_origin is None else tuple(float(v) / 1000.0 for v in grid_origin),
-        output_size=grid_size, skip_interval=settings.skip_interval,
-        pixel_rejection_threshold=settings.pixel_rejection_threshold,
-        fan_angles_deg=None if settings.fan_angles_deg is None else tuple(float(a) for a in settings.fan_angles_deg),
-        fan_origin_px=tuple(float(v) for v in settings.fan_origin_px),
-        fan_radius_start_px=float(settings.fan_radius_start_px),
-        fan_radius_stop_px=float(settings.fan_radius_stop_px))
-    return replace(config, **overrides) if overrides else config
 
 
 def _clip_ranges(config: CompoundingConfig, rows: int, cols: int) -> tuple[range, range, tuple[float, float, float, float]]:
@@ -560,3 +438,4 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
         "source": seq.metadata.get("source"),
     }
     return Volume(data=data, origin_m=origin, spacing_m=spacing, covered=covered, metadata=metadata)
+

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from sonographer.errors import ConfigError
-from sonographer.tracked.plus_config import HoleFillingElement
+from sonographer.tracked.compounding_config import HoleFillingElement
 
 STICK_DIRECTIONS = np.array([
     [1, 0, 0], [0, 1, 0], [0, 0, 1],

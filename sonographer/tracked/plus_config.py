@@ -7,7 +7,9 @@ Reads the two parts sonographer uses:
   ``ImageToProbe`` carries the pixel spacing in its columns.
 - the ``VolumeReconstruction`` element (output spacing in mm, clip rectangle in pixels,
   interpolation, compounding mode, hole filling) as :class:`VolumeReconstructionSettings`, which
-  :func:`sonographer.tracked.compounding.config_from_plus` turns into a compounding config in SI units.
+  :func:`config_from_plus` turns into the compounding core's plain
+  :class:`~sonographer.tracked.compounding_config.CompoundingConfig` in SI units (and
+  :func:`plus_settings` back, for :func:`write_plus_config`).  The core never reads XML itself.
 
 Errors name the file and the element or attribute and raise :class:`sonographer.errors.ConfigError`.
 """
@@ -15,38 +17,17 @@ Errors name the file and the element or attribute and raise :class:`sonographer.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from sonographer.errors import ConfigError
+from sonographer.tracked.compounding_config import HOLE_FILLING_TYPES, CompoundingConfig, HoleFillingElement
 
 INTERPOLATIONS = {"LINEAR": "linear", "NEAREST_NEIGHBOR": "nearest"}
 COMPOUNDINGS = {"MEAN": "mean", "MAXIMUM": "maximum", "LATEST": "latest"}
-HOLE_FILLING_TYPES = ("STICK", "DISTANCE_WEIGHT_INVERSE", "NEAREST_NEIGHBOR", "GAUSSIAN", "GAUSSIAN_ACCUMULATION")
-
-
-@dataclass(frozen=True)
-class HoleFillingElement:
-    """One PLUS ``HoleFillingElement``; elements are tried in order until one fills the voxel.
-
-    Attributes:
-        type: one of ``HOLE_FILLING_TYPES``.
-        size: kernel edge length in voxels (odd) for the kernel methods.
-        min_known_ratio: ``MinimumKnownVoxelsRatio``: the kernel fills a hole only where more than this
-            fraction of its voxels are known.
-        stdev: Gaussian standard deviation in voxels (GAUSSIAN*).
-        stick_length_limit: ``StickLengthLimit`` in voxels (STICK).
-        number_of_sticks: ``NumberOfSticksToUse`` (STICK).
-    """
-
-    type: str
-    size: int = 3
-    min_known_ratio: float = 0.0
-    stdev: float = 1.0
-    stick_length_limit: int = 9
-    number_of_sticks: int = 1
 
 
 @dataclass
@@ -301,3 +282,62 @@ def write_plus_config(path: str | Path, transforms: dict[tuple[str, str], np.nda
                                   MinimumKnownVoxelsRatio=_text([item.min_known_ratio]), **extra)
     ET.indent(root)
     return atomic_write_bytes(path, ET.tostring(root, encoding="utf-8", xml_declaration=False) + b"\n")
+
+
+def plus_settings(config: CompoundingConfig, image_frame: str = "Image",
+                  reference_frame: str = "Reference") -> VolumeReconstructionSettings:
+    """The PLUS ``VolumeReconstruction`` settings (mm, pixels) equivalent to ``config``."""
+    grid_origin = grid_extent = None
+    if config.output_origin_m is not None:
+        grid_origin = np.asarray(config.output_origin_m) * 1000.0
+        grid_extent = np.array([0, config.output_size[0] - 1, 0, config.output_size[1] - 1,
+                                0, config.output_size[2] - 1])
+    return VolumeReconstructionSettings(
+        output_spacing_mm=np.asarray(config.spacing_m) * 1000.0,
+        clip_rectangle_origin_px=None if config.clip_origin_px is None else np.asarray(config.clip_origin_px),
+        clip_rectangle_size_px=None if config.clip_size_px is None else np.asarray(config.clip_size_px),
+        interpolation=config.interpolation, compounding=config.compounding,
+        fill_holes=bool(config.hole_filling), hole_filling=list(config.hole_filling),
+        output_origin_mm=grid_origin, output_extent=grid_extent, image_frame=image_frame,
+        reference_frame=reference_frame, skip_interval=config.skip_interval,
+        pixel_rejection_threshold=config.pixel_rejection_threshold,
+        fan_angles_deg=None if config.fan_angles_deg is None else np.asarray(config.fan_angles_deg),
+        fan_origin_px=np.asarray(config.fan_origin_px), fan_radius_start_px=config.fan_radius_start_px,
+        fan_radius_stop_px=config.fan_radius_stop_px)
+
+
+def config_from_plus(device_set: PlusDeviceSet | str, **overrides: Any) -> CompoundingConfig:
+    """A :class:`CompoundingConfig` from a PLUS config's VolumeReconstruction element (mm -> m).
+
+    ``overrides`` replace single fields (e.g. ``interpolation="nearest"``).
+    """
+    if not isinstance(device_set, PlusDeviceSet):
+        device_set = read_plus_config(device_set)
+    settings = device_set.reconstruction
+    if settings is None:
+        raise ConfigError(f"{device_set.path}: no VolumeReconstruction element")
+    origin = settings.clip_rectangle_origin_px
+    size = settings.clip_rectangle_size_px
+    clip = origin is not None and size is not None and np.all(size > 0)
+    grid_origin = settings.output_origin_mm
+    grid_size = None
+    if grid_origin is not None and settings.output_extent is not None:
+        extent = settings.output_extent
+        grid_origin = grid_origin + extent[0::2] * settings.output_spacing_mm
+        grid_size = tuple(int(v) for v in extent[1::2] - extent[0::2] + 1)
+    else:
+        grid_origin = None
+    config = CompoundingConfig(
+        spacing_m=tuple(float(v) / 1000.0 for v in settings.output_spacing_mm),
+        interpolation=settings.interpolation, compounding=settings.compounding,
+        clip_origin_px=tuple(int(v) for v in origin) if clip else None,
+        clip_size_px=tuple(int(v) for v in size) if clip else None,
+        hole_filling=tuple(settings.hole_filling) if settings.fill_holes else (),
+        output_origin_m=None if grid_origin is None else tuple(float(v) / 1000.0 for v in grid_origin),
+        output_size=grid_size, skip_interval=settings.skip_interval,
+        pixel_rejection_threshold=settings.pixel_rejection_threshold,
+        fan_angles_deg=None if settings.fan_angles_deg is None else tuple(float(a) for a in settings.fan_angles_deg),
+        fan_origin_px=tuple(float(v) for v in settings.fan_origin_px),
+        fan_radius_start_px=float(settings.fan_radius_start_px),
+        fan_radius_stop_px=float(settings.fan_radius_stop_px))
+    return replace(config, **overrides) if overrides else config
