@@ -23,14 +23,21 @@ code)::
                     image shifted up by ``member_shift_rows[k]`` rows (``sonographer reward ensemble
                     --shift-rows``), a test-time average over small depth shifts at the plain ensemble's cost
                     (:func:`shift_rows`).
+    weights_sha256: sha256 (hex) over the scoring weights (:func:`weights_checksum`: ``model_state`` and
+                    every ``ensemble_states`` member, tensors by sorted name), written by
+                    :func:`save_checkpoint` and required and verified by :func:`load_checkpoint`, so that an
+                    edited or damaged weight is found (older files get one with
+                    ``scripts/add_checkpoint_checksum.py``, which changes nothing else).
 
 :func:`load_checkpoint` turns every problem into a one-line :class:`~sonographer.errors.DataError`: a
 missing, truncated or corrupt file, a file that is not a reward checkpoint, a newer format, or weights that
-do not fit the recorded architecture (e.g. another image size or width).
+do not fit the recorded architecture (e.g. another image size or width), a missing or wrong weights
+checksum, and weights that hold NaN or infinite values (which :func:`save_checkpoint` also refuses to write).
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import os
 from dataclasses import dataclass, field
@@ -103,8 +110,38 @@ def load_state(model: torch.nn.Module, state: dict[str, torch.Tensor], path: Pat
                         f"(missing {list(missing)[:3]}, unexpected {list(unexpected)[:3]})")
 
 
+def weights_checksum(states: list[dict[str, torch.Tensor]]) -> str:
+    """sha256 (hex) over weight sets ``states`` (the scoring model's, then each ensemble member's): per set
+    its member index, then per tensor in sorted name order its name, dtype, shape and raw bytes (CPU,
+    contiguous), so that any changed value, name or shape changes the sum."""
+    digest = hashlib.sha256()
+    for index, state in enumerate(states):
+        digest.update(f"member {index}\n".encode())
+        for name in sorted(state):
+            tensor = state[name]
+            if not isinstance(tensor, torch.Tensor):
+                digest.update(f"{name} {tensor!r}\n".encode())
+                continue
+            tensor = tensor.detach().cpu().contiguous()
+            digest.update(f"{name} {tensor.dtype} {list(tensor.shape)}\n".encode())
+            digest.update(tensor.reshape(-1).view(torch.uint8).numpy().tobytes() if tensor.numel() else b"")
+    return digest.hexdigest()
+
+
+def non_finite_weights(states: list[dict[str, torch.Tensor]]) -> list[str]:
+    """Names (``member k: name``) of floating-point tensors of ``states`` that hold NaN or infinite values."""
+    return [f"member {k}: {name}" if k else name for k, state in enumerate(states) for name, v in state.items()
+            if isinstance(v, torch.Tensor) and v.is_floating_point() and not bool(torch.isfinite(v).all())]
+
+
 def save_checkpoint(path: str | os.PathLike, checkpoint: Checkpoint) -> Path:
-    """Writes ``checkpoint`` atomically (temporary file + rename); returns the path."""
+    """Writes ``checkpoint`` atomically (temporary file + rename) with its weights checksum; returns the path.
+    Weights with NaN or infinite values are refused (DataError): such a model scores nothing."""
+    states = [checkpoint.model_state, *checkpoint.ensemble_states]
+    bad = non_finite_weights(states)
+    if bad:
+        raise DataError(f"refusing to write checkpoint {path}: weights {', '.join(bad[:3])} hold NaN or infinite "
+                        "values (training diverged)")
     payload = {
         "format": FORMAT,
         "format_version": 3 if checkpoint.member_shift_rows else 2 if checkpoint.ensemble_states else 1,
@@ -129,6 +166,7 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: Checkpoint) -> Path:
     if checkpoint.member_shift_rows:
         check_member_shifts(checkpoint.member_shift_rows, checkpoint.n_members, checkpoint.image_shape)
         payload["member_shift_rows"] = [int(v) for v in checkpoint.member_shift_rows]
+    payload["weights_sha256"] = weights_checksum([payload["model_state"], *payload.get("ensemble_states", [])])
     buffer = io.BytesIO()
     torch.save(payload, buffer)
     return atomic_write_bytes(path, buffer.getvalue())
@@ -170,9 +208,30 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
         except DataError as error:
             raise DataError(f"checkpoint {path}: {error}") from None
         checkpoint.member_shift_rows = [int(v) for v in checkpoint.member_shift_rows]
+    check_weights(payload, path)
     # Check the weights against the architecture now, so that a mismatch fails at load time.
     checkpoint.build_models()
     return checkpoint
+
+
+def check_weights(payload: dict, path: Path) -> None:
+    """DataError unless the payload's weights are all tensors, hold no NaN or infinite values and match
+    its ``weights_sha256``."""
+    states = [payload.get("model_state"), *payload.get("ensemble_states", [])]
+    if not all(isinstance(state, dict) and all(isinstance(v, torch.Tensor) for v in state.values())
+               for state in states):
+        raise DataError(f"checkpoint {path}: its weights are not a set of tensors; it was edited or damaged")
+    recorded = payload.get("weights_sha256")
+    if recorded is None:
+        raise DataError(f"checkpoint {path} has no weights checksum (written by an older sonographer); if you "
+                        f"trust it, add one with: python scripts/add_checkpoint_checksum.py {path}")
+    if recorded != weights_checksum(states):
+        raise DataError(f"checkpoint {path}: its weights do not match their checksum; the file was edited or "
+                        "damaged, use the original or train again")
+    bad = non_finite_weights(states)
+    if bad:
+        raise DataError(f"checkpoint {path}: weights {', '.join(bad[:3])} hold NaN or infinite values "
+                        "(a diverged training run); train again with a smaller --lr")
 
 
 def check_member_shifts(shifts, n_members: int, image_shape: tuple[int, int]) -> None:

@@ -123,6 +123,17 @@ class MineBenchConfig:
     hidden: tuple[int, ...] = (256, 256)
     eval_samples: int = 65536
 
+    def __post_init__(self) -> None:
+        from sonographer.errors import ConfigError
+
+        for name, low in (("steps", 1), ("batch", 2), ("eval_samples", 2)):
+            if int(getattr(self, name)) < low:
+                raise ConfigError(f"MINE bench {name} must be at least {low}, got {getattr(self, name)}")
+        if not (math.isfinite(self.lr) and self.lr > 0.0):
+            raise ConfigError(f"MINE bench lr must be a finite number > 0, got {self.lr}")
+        if not self.hidden or any(int(h) < 1 for h in self.hidden):
+            raise ConfigError(f"MINE bench hidden widths must be positive, got {self.hidden}")
+
 
 def estimate_gaussian_mi(d: int, rho: float, config: MineBenchConfig = MineBenchConfig(), seed: int = 0,
                          progress=None) -> dict:
@@ -154,8 +165,18 @@ def estimate_gaussian_mi(d: int, rho: float, config: MineBenchConfig = MineBench
 
 def run_mine_bench(dims=(1, 20), rhos=(0.0, 0.5, 0.9), config: MineBenchConfig = MineBenchConfig(),
                    seed: int = 0, show_progress: bool = True) -> list[dict]:
-    """All Gaussian cases of ``sonographer bench mine``; one dict per (d, rho)."""
+    """All Gaussian cases of ``sonographer bench mine``; one dict per (d, rho).  ConfigError for a dimension
+    below 1 or a correlation outside (-1, 1) (the closed-form MI is infinite at |rho| = 1)."""
     from tqdm import tqdm
+
+    from sonographer.errors import ConfigError
+
+    config.__post_init__()  # the caller may have changed fields (e.g. steps) after construction
+    bad_d = [d for d in dims if int(d) < 1]
+    bad_rho = [r for r in rhos if not (math.isfinite(r) and -1.0 < r < 1.0)]
+    if bad_d or bad_rho:
+        raise ConfigError(f"MINE bench needs dimensions >= 1 and correlations in (-1, 1); got dims {list(dims)}, "
+                          f"rhos {list(rhos)}")
 
     cases = []
     with tqdm(total=len(dims) * len(rhos) * config.steps, desc="MINE bench", disable=not show_progress,

@@ -12,6 +12,10 @@
   the FCN -- the same parameter groups as the paper's three gradient lines.  MINE sees the codes of both
   images of the batch (2 B samples).
 
+Divergence: a step whose loss is NaN or infinite stops training with a one-line error, and no checkpoint
+with non-finite weights is ever written (the last resumable checkpoint, if any, is kept).  Resuming
+refuses other hyperparameters or demonstrations than the interrupted run's, naming each that differs.
+
 Validation: every ``val_every`` steps the model scores the held-out demonstrations; the weights with the
 best mean Spearman correlation to 1 - D are the checkpoint's scoring weights.  Checkpoints are written
 atomically every ``checkpoint_every`` steps with the full training state, so that an interrupted run
@@ -251,6 +255,45 @@ class _Learner:
         return logs
 
 
+class TrainingDiverged(SonographerError):
+    """A training loss or the weights became NaN or infinite (e.g. too large a learning rate)."""
+
+
+# Settings that may differ between an interrupted run and its resumption (they do not change the result).
+RESUMABLE_SETTINGS = ("device",)
+
+
+def check_finite_logs(logs: dict, step: int, config: TrainConfig, phase: str = "training") -> None:
+    """Raises :class:`TrainingDiverged` when a loss of ``logs`` (one step's) is NaN or infinite."""
+    bad = {k: v for k, v in logs.items() if not math.isfinite(float(v))}
+    if bad:
+        shown = ", ".join(f"{k} loss {v}" for k, v in bad.items())
+        raise TrainingDiverged(f"{phase} diverged at step {step} ({shown}) with learning rate {config.lr:g}: try a "
+                               "smaller --lr; no checkpoint with these weights was written")
+
+
+def non_finite_tensors(state: dict) -> list[str]:
+    """Names of the floating-point tensors of ``state`` (a state dict) that hold NaN or infinite values."""
+    return [k for k, v in state.items()
+            if isinstance(v, torch.Tensor) and v.is_floating_point() and not bool(torch.isfinite(v).all())]
+
+
+def changed_settings(previous: Checkpoint, config: TrainConfig, train_names: list[str], val_names: list[str]
+                     ) -> list[str]:
+    """What differs between an unfinished run ``previous`` and the requested one: each as
+    ``"name old -> new"`` (hyperparameters of :class:`TrainConfig` except :data:`RESUMABLE_SETTINGS`, and the
+    training and validation demonstrations)."""
+    new = config.to_dict()
+    changes = [f"{k} {previous.train[k]!r} -> {new[k]!r}" for k in new
+               if k in previous.train and k not in RESUMABLE_SETTINGS and previous.train[k] != new[k]]
+    for key, names in (("train_demonstrations", train_names), ("validation_demonstrations", val_names)):
+        old = previous.info.get(key)
+        if old is not None and list(old) != list(names):
+            changes.append(f"{key.replace('_', ' ')} {len(old)} -> {len(names)}"
+                           + (" (other names)" if len(old) == len(names) else ""))
+    return changes
+
+
 def _scorer(model: torch.nn.Module, network: NetworkConfig, device: torch.device):
     def score(images: np.ndarray) -> np.ndarray:
         model.eval()
@@ -334,11 +377,18 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
 
     if out.exists():
         previous = load_checkpoint(out)
+        changes = [] if previous.training_state is None else changed_settings(
+            previous, config, [d.name for d in train_demos], [d.name for d in val_demos])
         if previous.training_state is None:
             if not overwrite:
                 raise SonographerError(f"{out} already holds a finished checkpoint; choose another --out "
                                        "or pass --overwrite")
-        else:
+        elif changes and not overwrite:
+            check_compatible(previous, config.method, network, image_shape)
+            raise SonographerError(f"{out} holds an unfinished run with other settings ({'; '.join(changes)}); "
+                                   "resume it with the same ones, choose another --out, or pass --overwrite to "
+                                   "start again")
+        elif not changes:
             check_compatible(previous, config.method, network, image_shape)
             ts = previous.training_state
             learner.load(ts["learner"])
@@ -357,6 +407,11 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
 
     def write(final: bool) -> Checkpoint:
         state = best_state if best_state is not None else learner.model.state_dict()
+        bad = non_finite_tensors(state) or non_finite_tensors(learner.model.state_dict())
+        if bad:
+            raise TrainingDiverged(f"training diverged by step {step}: weights {', '.join(bad[:3])} hold NaN or "
+                                   f"infinite values (learning rate {config.lr:g}): try a smaller --lr; {out} was "
+                                   "not written")
         ckpt = Checkpoint(method=config.method, network=network, image_shape=image_shape, model_state=state,
                           train=config.to_dict(), distance=distance.to_dict(),
                           info={**base_info, "history": history, "steps_done": step,
@@ -408,6 +463,7 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
                     batch = augment_batch(batch, aug_rng, augment)
                 logs = learner.pretrain_step(preprocess_images(batch, network))
                 pretrained += 1
+                check_finite_logs(logs, pretrained, config, "VAE pre-training")
                 bar.update(1)
                 if pretrained % 50 == 0:
                     bar.set_postfix(logs)
@@ -428,9 +484,10 @@ def train_reward(train_demos: Sequence[Demonstration], val_demos: Sequence[Demon
             if config.method == "mi-gpsr" and config.mine_extra:
                 extra = sampler.images(sampler.rng.integers(0, len(sampler.frames), config.mine_extra))
             logs = learner.step(*sampler.batch(config.batch_pairs), extra=extra)
+            step += 1
+            check_finite_logs(logs, step, config)
             for k, v in logs.items():
                 window.setdefault(k, []).append(v)
-            step += 1
             bar.update(1)
             if step % 25 == 0:
                 bar.set_postfix({k: f"{v:.3g}" for k, v in logs.items()} | (

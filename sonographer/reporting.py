@@ -12,7 +12,7 @@ import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -76,20 +76,83 @@ def write_json_report(path: str | os.PathLike, report: dict[str, Any]) -> Path:
     return atomic_write_bytes(path, text.encode())
 
 
-def check_output_path(output: str | os.PathLike, inputs: Iterable[str | os.PathLike] = ()) -> Path:
-    """Returns ``output`` as a Path after checking it is not one of ``inputs`` (never lose user data).
+def _nearest_existing(path: Path) -> Path:
+    """``path`` or its nearest ancestor that exists (the folder a new file or folder would be made in)."""
+    path = Path(os.path.abspath(path))
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
 
-    ``inputs`` may also name other outputs of the same run that do not exist yet (compared by path).
+
+def check_writable_location(path: str | os.PathLike, flag: str = "output") -> None:
+    """Raises :class:`SonographerError` unless a file or folder can be written at ``path``: its parent exists or
+    can be made (the nearest existing ancestor is a folder) and that folder is writable."""
+    path = Path(path)
+    base = _nearest_existing(path.parent if str(path.parent) else Path("."))
+    if not base.is_dir():
+        raise SonographerError(f"{flag} {path}: {base} is a file, so no folder can be made there; choose another path")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise SonographerError(f"{flag} {path}: folder {base} is not writable; choose another path")
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    if a.exists() and b.exists():
+        return os.path.samefile(a, b)
+    return a.resolve() == b.resolve()
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    """True when the existing ``path`` lies anywhere below the existing folder ``folder`` (links resolved)."""
+    try:
+        Path(os.path.realpath(path)).relative_to(os.path.realpath(folder))
+    except ValueError:
+        return False
+    return True
+
+
+def check_output_path(output: str | os.PathLike, inputs: Iterable[str | os.PathLike] = (),
+                      suffixes: Sequence[str] | None = None, flag: str = "output") -> Path:
+    """Returns ``output`` as a Path after checking, before any work starts, that it is safe to write.
+
+    Refused (:class:`SonographerError`): ``output`` is one of ``inputs`` (same file, also through links or
+    other spellings), or an existing file inside a folder named in ``inputs`` (every file of an input
+    folder is an input); ``output`` is an existing folder; its parent cannot be made or is not writable;
+    its name does not end in one of ``suffixes`` (when given, e.g. ``(".json",)``).  ``inputs`` may also
+    name other outputs of the same run that do not exist yet (compared by path).  ``flag`` names the
+    option in messages (e.g. ``"--report"``).
     """
     output = Path(output)
     for candidate in inputs:
         candidate = Path(candidate)
-        if candidate.exists() and output.exists():
-            same = os.path.samefile(candidate, output)
-        else:  # not written yet (e.g. another output of the same run): compare the paths
-            same = candidate.resolve() == output.resolve()
-        if same:
-            raise SonographerError(f"output {output} is also an input; choose another output path")
+        if _same_path(candidate, output):
+            raise SonographerError(f"{flag} {output} is also an input; choose another output path")
+        if candidate.is_dir() and output.is_file() and _inside(output, candidate):
+            raise SonographerError(f"{flag} {output} is a file inside the input folder {candidate}; "
+                                   "choose an output path outside the inputs")
     if output.exists() and output.is_dir():
-        raise SonographerError(f"output {output} is a folder; give a file path")
+        raise SonographerError(f"{flag} {output} is a folder; give a file path")
+    if suffixes and not any(output.name.lower().endswith(s.lower()) for s in suffixes):
+        raise SonographerError(f"{flag} {output}: give a file name ending in {' or '.join(suffixes)}")
+    check_writable_location(output, flag)
     return output
+
+
+def check_distinct_inputs(paths: Sequence[str | os.PathLike], flag: str = "--demos") -> None:
+    """Raises :class:`SonographerError` when two of ``paths`` name the same file or folder (also through
+    links or other spellings), or one names a file inside a folder another names: every input would be
+    used twice."""
+    seen: list[tuple[Path, Path]] = []
+    for raw in paths:
+        path = Path(raw)
+        if not path.exists():
+            continue  # the loader names a missing input
+        real = Path(os.path.realpath(path))
+        for other_raw, other in seen:
+            if real == other:
+                raise SonographerError(f"{flag} names {other_raw} and {path}, the same "
+                                       f"{'folder' if real.is_dir() else 'file'}; give each input once")
+            for outer, inner, outer_raw, inner_raw in ((other, real, other_raw, path), (real, other, path, other_raw)):
+                if outer.is_dir() and inner.is_file() and inner.parent == outer:  # folders are read flat
+                    raise SonographerError(f"{flag} names {inner_raw}, which is inside {outer_raw} that it "
+                                           "also names; give each input once")
+        seen.append((path, real))

@@ -9,6 +9,8 @@ Examples::
 
 from __future__ import annotations
 
+from sonographer.cli import _args
+
 
 def register(subparsers) -> None:
     """Adds ``sonographer demos record|clean``."""
@@ -20,22 +22,23 @@ def register(subparsers) -> None:
                                      "revisit, rotate) and comes to rest near it; frames at 50 Hz with the 6-DoF "
                                      "probe pose, timestamp and contact force are written as .igs.mha files.")
     rec.add_argument("--phantom", required=True, help="built-in phantom name (see sonographer.imaging.phantoms)")
-    rec.add_argument("--count", type=int, default=10, help="number of demonstrations (default 10)")
-    rec.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    rec.add_argument("--count", type=_args.IntRange(1, 1000, "a count"), default=10, help="number of demonstrations (default 10)")
+    rec.add_argument("--seed", type=_args.seed, default=0, help="base seed (default 0)")
     rec.add_argument("--out", required=True, help="output folder")
-    rec.add_argument("--off-target", type=int, nargs="*", default=[], metavar="K",
+    rec.add_argument("--off-target", type=_args.non_negative_int, nargs="*", default=[], metavar="K",
                      help="indices of demonstrations that end off target (a lapse cleaning should reject)")
     rec.add_argument("--preset", default="", help="B-mode preset (default: vascular for vessels, exvivo for organs)")
-    rec.add_argument("--gain-db", type=float, default=None, help="override the preset's gain, dB (e.g. 48)")
-    rec.add_argument("--rows", type=int, default=128, help="image rows (default 128, the station's live images)")
-    rec.add_argument("--cols", type=int, default=128, help="image columns (default 128)")
+    rec.add_argument("--gain-db", type=_args.gain_db, default=None,
+                     help="override the preset's gain, dB in [0, 120] (e.g. 48)")
+    rec.add_argument("--rows", type=_args.image_side, default=128, help="image rows (default 128, the station's live images)")
+    rec.add_argument("--cols", type=_args.image_side, default=128, help="image columns (default 128)")
     mode = rec.add_mutually_exclusive_group()
     mode.add_argument("--station", dest="mode", action="store_const", const="station",
                       help="drive the simulated iiwa station with the live image synthesizer (default)")
     mode.add_argument("--kinematic", dest="mode", action="store_const", const="kinematic",
                       help="interim mode without the robot: render along the commanded trajectory")
     rec.set_defaults(mode="station")
-    rec.add_argument("--fan-deg", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+    rec.add_argument("--fan-deg", type=_args.FiniteFloat(unit="deg"), nargs=2, default=None, metavar=("MIN", "MAX"),
                      help="fan the probe: range of the expert's two fanning tilts about the probe's long axis, "
                           "degrees, e.g. 6 14 (default 0 0: no fan, the expert of the shipped checkpoints)")
     rec.add_argument("--scenario", default="default", help="station mode: scenario name or YAML (default: default)")
@@ -47,22 +50,27 @@ def register(subparsers) -> None:
                            description="Leave-one-out Gaussian confidence test of every demonstration's final pose; "
                                        "prints and reports the rejected ones.")
     clean.add_argument("--demos", nargs="+", required=True, metavar="DIR", help="demonstration folders or files")
-    clean.add_argument("--significance", type=float, default=0.05, help="significance level (default 0.05)")
+    clean.add_argument("--significance", type=_args.significance, default=0.05, help="significance level (default 0.05)")
     clean.add_argument("--covariance", choices=["auto", "full", "diagonal"], default="auto")
     clean.add_argument("--test", choices=["hotelling", "chi2"], default="hotelling")
     clean.add_argument("--report", default=None, help="write the JSON report here")
     clean.set_defaults(func=run_clean)
+    for one in (parser, rec, clean):
+        _args.one_line_errors(one)
 
 
 def run_record(args) -> int:
     import dataclasses
+    import os
+    from pathlib import Path
 
     import numpy as np
 
     from sonographer.demos.expert import ExpertConfig
-    from sonographer.demos.recording import RecordConfig, record_demonstrations
+    from sonographer.demos.recording import RecordConfig, check_record_folder, record_demonstrations, recording_bytes
     from sonographer.errors import SonographerError
-    from sonographer.reporting import write_json_report
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.reporting import check_output_path, write_json_report
 
     expert = ExpertConfig()
     if args.fan_deg is not None:
@@ -74,6 +82,15 @@ def run_record(args) -> int:
     config = RecordConfig(phantom=args.phantom, count=args.count, seed=args.seed, off_target=tuple(args.off_target),
                           preset=args.preset, gain_db=args.gain_db, rows=args.rows, cols=args.cols, mode=args.mode,
                           scenario=args.scenario, expert=expert)
+    out = Path(args.out)
+    check_record_folder(out, args.overwrite)
+    if args.report:
+        report = check_output_path(args.report, [out], suffixes=(".json",), flag="--report")
+        if os.path.realpath(report).startswith(os.path.realpath(out) + os.sep):
+            raise SonographerError(f"--report {report} is inside --out {out}, which the recording replaces; "
+                                   "write the report elsewhere")
+    _args.check_memory(recording_bytes(config, get_phantom(config.phantom)),
+                       f"recording {config.count} demonstrations of {config.rows} x {config.cols} images")
     paths = record_demonstrations(config, args.out, overwrite=args.overwrite)
     for path in paths:
         print(path)
@@ -88,10 +105,11 @@ def run_clean(args) -> int:
 
     from sonographer.demos.cleaning import clean_demonstrations
     from sonographer.models.datasets import load_demonstrations
-    from sonographer.reporting import check_output_path, write_json_report
+    from sonographer.reporting import check_distinct_inputs, check_output_path, write_json_report
 
+    check_distinct_inputs(args.demos, "--demos")
     if args.report:
-        check_output_path(args.report, args.demos)
+        check_output_path(args.report, args.demos, suffixes=(".json",), flag="--report")
     demos = load_demonstrations(args.demos)
     result = clean_demonstrations(np.stack([d.X_RefI[-1] for d in demos]), args.significance, args.covariance,
                                   args.test)

@@ -17,8 +17,14 @@ import statistics
 import sys
 import time
 
+from sonographer.cli import _args
 
-MAX_IMAGE_PIXELS = 4096
+MAX_IMAGE_PIXELS = _args.MAX_IMAGE_SIDE
+POSE_MARGIN_MM = 50.0
+"""How far outside the phantom block (mm, each axis) ``sonographer image --pose`` may place the probe."""
+MAX_ANGLE_DEG = 360.0
+"""Largest |angle| of ``--pose`` (deg); the tilts rx, ry must also keep the probe pointing down (|.| < 90)."""
+
 """Largest --rows / --cols of ``sonographer image`` (a larger image does not fit in memory)."""
 
 
@@ -29,11 +35,12 @@ def register(subparsers) -> None:
         description="Synthesize a B-mode image (8-bit PNG) of a built-in phantom for a probe pose given "
                     "in the phantom frame (mm and degrees; see sonographer.geometry for the pose vector).")
     p.add_argument("--phantom", required=True, help="phantom name (see sonographer phantom --list)")
-    p.add_argument("--pose", nargs=6, type=float, required=True, metavar=("X", "Y", "Z", "RX", "RY", "RZ"),
+    p.add_argument("--pose", nargs=6, type=_args.FiniteFloat(), required=True, metavar=("X", "Y", "Z", "RX", "RY", "RZ"),
                    help="probe pose in the phantom frame: x y z in mm (z = 0 on the surface, negative "
                         "pressed in), rx ry rz in degrees")
     p.add_argument("--preset", default=None, help="vascular or exvivo (default: by phantom kind)")
-    p.add_argument("--gain-db", type=float, default=None, help="display gain, dB (default: the preset's 66)")
+    p.add_argument("--gain-db", type=float, default=None,
+                   help="display gain, dB in [0, 120] (default: the preset's 66)")
     p.add_argument("--force", type=float, default=5.0, help="contact force, N (0: no contact; default 5)")
     p.add_argument("--rows", type=int, default=256, help="image rows (default 256)")
     p.add_argument("--cols", type=int, default=256, help="image columns (default 256)")
@@ -41,6 +48,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="output PNG")
     p.add_argument("--report", default=None, help="write a JSON report here")
     p.set_defaults(func=run_image)
+    _args.one_line_errors(p)
 
     v = subparsers.add_parser(
         "validate-imaging", help="compare the B-mode model with pymust (SIMUS) on the shared cyst phantom",
@@ -54,6 +62,7 @@ def register(subparsers) -> None:
     v.add_argument("--figure", default=None, help="write a PNG of both envelope images here")
     v.add_argument("--report", default="validate_imaging.json", help="JSON report (default validate_imaging.json)")
     v.set_defaults(func=run_validate)
+    _args.one_line_errors(v)
 
 
 def register_bench(bench_subparsers) -> None:
@@ -63,10 +72,11 @@ def register_bench(bench_subparsers) -> None:
         description="Median time of a 256 x 256 live image, batched trilinear slicing time per image, and "
                     "speckle SNR / axial and lateral speckle FWHM (homogeneous region at the focus, before "
                     "log compression) at each preset against the pulse/beam predictions.")
-    b.add_argument("--images", type=int, default=60, help="live images to time (default 60)")
-    b.add_argument("--slices", type=int, default=64, help="poses per slicing batch (default 64)")
+    b.add_argument("--images", type=_args.IntRange(1, 100000, "a count"), default=60, help="live images to time (default 60)")
+    b.add_argument("--slices", type=_args.IntRange(1, 4096, "a count"), default=64, help="poses per slicing batch (default 64)")
     b.add_argument("--report", default=None, help="write the JSON report here")
     b.set_defaults(func=run_bench)
+    _args.one_line_errors(b)
 
 
 # ------------------------------------------------------------------------------------------ image
@@ -82,18 +92,21 @@ def run_image(args: argparse.Namespace) -> int:
     from sonographer.reporting import atomic_write_bytes, check_output_path, write_json_report
 
     phantom = get_phantom(args.phantom)
-    if args.gain_db is not None and not np.isfinite(args.gain_db):
-        raise SonographerError(f"--gain-db {args.gain_db} must be a finite number of dB")
+    if args.gain_db is not None:
+        _args.check_value("--gain-db", args.gain_db, _args.gain_db)
     preset = get_preset(args.preset or default_preset_name(phantom.kind), args.gain_db)
     if not (2 <= args.rows <= MAX_IMAGE_PIXELS and 2 <= args.cols <= MAX_IMAGE_PIXELS):
         raise SonographerError(f"--rows and --cols must be in [2, {MAX_IMAGE_PIXELS}], got {args.rows} x {args.cols}")
+    _args.check_memory(_args.IMAGE_WORK_BYTES_PER_PIXEL * args.rows * args.cols,
+                       f"a {args.rows} x {args.cols} image")
     if not (np.isfinite(args.force) and args.force >= 0):
         raise SonographerError(f"--force {args.force} must be >= 0 N (0: no contact)")
-    if args.seed < 0:
-        raise SonographerError(f"--seed {args.seed} must be >= 0")
-    out = check_output_path(args.out)
+    _args.check_value("--force", args.force, _args.FiniteFloat(0.0, 1000.0, unit="N"))
+    _args.check_value("--seed", args.seed, _args.seed)
+    out = check_output_path(args.out, suffixes=(".png",), flag="--out")
     if args.report:
-        check_output_path(args.report, [out])
+        check_output_path(args.report, [out], suffixes=(".json",), flag="--report")
+    check_pose(args.pose, phantom)
     x, y, z, rx, ry, rz = args.pose
     X_PhI = probe_pose_from_vector(x / 1e3, y / 1e3, z / 1e3, np.deg2rad(rx), np.deg2rad(ry), np.deg2rad(rz))
     sim = BModeSimulator(phantom, preset, geometry=preset.geometry(args.rows, args.cols), seed=args.seed)
@@ -113,6 +126,28 @@ def run_image(args: argparse.Namespace) -> int:
     print(f"wrote {out} ({args.rows} x {args.cols}, {phantom.name}, {preset.name}, gain {preset.gain_db:g} dB, "
           f"mean grey {image.mean():.1f}, {elapsed_ms:.1f} ms)")
     return 0
+
+
+def check_pose(pose_mm_deg, phantom) -> None:
+    """SonographerError unless the probe pose (x, y, z mm; rx, ry, rz deg, phantom frame) lies within
+    :data:`POSE_MARGIN_MM` of the phantom block, tilts the probe less than 90 deg from pointing down and
+    names angles no larger than :data:`MAX_ANGLE_DEG`."""
+    from sonographer.errors import SonographerError
+
+    L, W, H = (float(v) * 1e3 for v in phantom.box_size_m)
+    x, y, z, rx, ry, rz = pose_mm_deg
+    m = POSE_MARGIN_MM
+    for name, value, low, high in (("x", x, -L / 2 - m, L / 2 + m), ("y", y, -W / 2 - m, W / 2 + m),
+                                   ("z", z, -H - m, m)):
+        if not low <= value <= high:
+            raise SonographerError(f"--pose {name} = {value:g} mm is more than {m:g} mm outside phantom "
+                                   f"{phantom.name} ({name} in [{low + m:g}, {high - m:g}] mm); the probe would "
+                                   "see nothing")
+    for name, value in (("rx", rx), ("ry", ry)):
+        if not abs(value) < 90.0:
+            raise SonographerError(f"--pose {name} = {value:g} deg: the probe must point down (|{name}| < 90 deg)")
+    if abs(rz) > MAX_ANGLE_DEG:
+        raise SonographerError(f"--pose rz = {rz:g} deg: give a yaw in [-{MAX_ANGLE_DEG:g}, {MAX_ANGLE_DEG:g}] deg")
 
 
 # ------------------------------------------------------------------------------------------ bench
@@ -137,6 +172,10 @@ def run_bench(args: argparse.Namespace) -> int:
 
     if args.images < 1 or args.slices < 1:
         raise SonographerError(f"--images {args.images} and --slices {args.slices} must be at least 1")
+    if args.report:
+        from sonographer.reporting import check_output_path
+
+        check_output_path(args.report, suffixes=(".json",), flag="--report")
     rng = np.random.default_rng(0)
     sim = BModeSimulator("vessel_seen", "vascular")
     poses = [probe_pose_from_vector(rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(-0.002, 0.0),
@@ -223,11 +262,10 @@ def run_validate(args: argparse.Namespace) -> int:
                         ("--receive-f-number", args.receive_f_number)):
         if not (math.isfinite(value) and value > 0):
             raise SonographerError(f"{flag} {value} must be a positive number")
-    if args.seed < 0:
-        raise SonographerError(f"--seed {args.seed} must be >= 0")
-    report_path = check_output_path(args.report)
+    _args.check_value("--seed", args.seed, _args.seed)
+    report_path = check_output_path(args.report, suffixes=(".json",), flag="--report")
     if args.figure:
-        check_output_path(args.figure, [report_path])
+        check_output_path(args.figure, [report_path], suffixes=(".png",), flag="--figure")
     config = val.ValidationConfig(scatterers_per_cell=args.scatterers_per_cell,
                                   receive_f_number=args.receive_f_number, seed=args.seed)
     x, z = val.grid(config)

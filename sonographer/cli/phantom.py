@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 
+from sonographer.cli import _args
+
 
 def register(subparsers) -> None:
     """Adds ``sonographer phantom``."""
@@ -24,6 +26,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, help="output PNG")
     p.add_argument("--report", default=None, help="write a JSON report here")
     p.set_defaults(func=run_phantom)
+    _args.one_line_errors(p)
 
 
 def run_phantom(args: argparse.Namespace) -> int:
@@ -43,9 +46,9 @@ def run_phantom(args: argparse.Namespace) -> int:
     if not args.phantom or not args.out:
         raise SonographerError("give --phantom NAME and --out PNG (or --list)")
     phantom = get_phantom(args.phantom)
-    out = check_output_path(args.out)
+    out = check_output_path(args.out, suffixes=(".png",), flag="--out")
     if args.report:
-        check_output_path(args.report, [out])
+        check_output_path(args.report, [out], suffixes=(".json",), flag="--report")
     report = draw_phantom(phantom, out, args.preset)
     if args.report:
         write_json_report(args.report, report)

@@ -19,6 +19,8 @@ import sys
 
 def register(subparsers) -> None:
     """Adds ``sonographer reward evaluate``, ``calibrate`` and ``ensemble``."""
+    from sonographer.cli import _args
+
     parser = subparsers.add_parser("reward", help="evaluate a trained reward network on demonstrations")
     sub = parser.add_subparsers(dest="reward_command", metavar="ACTION")
     parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
@@ -44,7 +46,7 @@ def register(subparsers) -> None:
     cal.add_argument("--demos", nargs="+", required=True, metavar="DIR",
                      help="demonstration folders; only the checkpoint's training demonstrations among them are used")
     cal.add_argument("--out", required=True, help="the calibrated checkpoint to write (not --model)")
-    cal.add_argument("--fraction", type=float, default=0.1,
+    cal.add_argument("--fraction", type=_args.FiniteFloat(0.0, 0.5, low_open=True), default=0.1,
                      help="fraction of nearest / farthest frames whose median raw reward maps to 1 / 0 (default 0.1)")
     cal.add_argument("--report", default=None, help="write the JSON report here")
     cal.set_defaults(func=run_calibrate)
@@ -62,12 +64,19 @@ def register(subparsers) -> None:
                           "for five networks; an ensemble given alone is re-made with these shifts")
     ens.add_argument("--report", default=None, help="write the JSON report here")
     ens.set_defaults(func=run_ensemble)
+    for one in (ev, cmp, cal, ens):
+        _args.one_line_errors(one)
+    from sonographer.cli import _reward_analysis  # end-frames, row-shifts, contact-loss, paired, targets, ...
+
+    _reward_analysis.register(sub)
 
 
 def _add_scoring_options(parser) -> None:
     """The options that ``evaluate`` and ``compare`` share: --demos, --frames, --own-distance, --report."""
     parser.add_argument("--demos", nargs="+", required=True, metavar="DIR", help="demonstration folders or files")
-    parser.add_argument("--frames", type=int, default=100,
+    from sonographer.cli import _args
+
+    parser.add_argument("--frames", type=_args.non_negative_int, default=100,
                         help="evenly spread frames per demonstration to score (0: all; default 100)")
     parser.add_argument("--own-distance", action="store_true",
                         help="normalize D on the evaluated demonstrations instead of the checkpoint's training set")
@@ -76,22 +85,30 @@ def _add_scoring_options(parser) -> None:
 
 def register_bench(bench_subparsers) -> None:
     """Adds ``sonographer bench mine`` and ``sonographer bench reward``."""
+    from sonographer.cli import _args
+
     mine = bench_subparsers.add_parser("mine", help="MINE vs the closed-form MI of correlated Gaussians",
                                        description="MINE estimates of I(X; Y) for d = 1 and 20 and rho in "
                                                    "{0, 0.5, 0.9} against -(d/2) log(1 - rho^2).")
-    mine.add_argument("--dims", type=int, nargs="+", default=[1, 20])
-    mine.add_argument("--rhos", type=float, nargs="+", default=[0.0, 0.5, 0.9])
-    mine.add_argument("--steps", type=int, default=None, help="training steps per case (default: 3000)")
-    mine.add_argument("--seed", type=int, default=0)
+    mine.add_argument("--dims", type=_args.IntRange(1, 1024, "a dimension"), nargs="+", default=[1, 20])
+    mine.add_argument("--rhos", type=_args.FiniteFloat(-1.0, 1.0, low_open=True, high_open=True), nargs="+",
+                      default=[0.0, 0.5, 0.9], help="correlations in (-1, 1)")
+    mine.add_argument("--steps", type=_args.IntRange(1, 10**7, "a step count"), default=None,
+                      help="training steps per case (default: 3000)")
+    mine.add_argument("--seed", type=_args.seed, default=0)
     mine.add_argument("--report", default=None, help="write the JSON report here")
     mine.set_defaults(func=run_bench_mine)
     reward = bench_subparsers.add_parser("reward", help="batched reward scoring time per image",
                                          description="Time RewardScorer.score on batches of random images.")
     reward.add_argument("--model", default=None, help="checkpoint (default: the shipped vessel checkpoint)")
-    reward.add_argument("--batch", type=int, default=256, help="images per call (default 256)")
-    reward.add_argument("--repeats", type=int, default=5, help="timed calls (default 5; the median is reported)")
+    reward.add_argument("--batch", type=_args.IntRange(1, 4096, "a batch size"), default=256,
+                        help="images per call (default 256)")
+    reward.add_argument("--repeats", type=_args.IntRange(1, 1000, "a count"), default=5,
+                        help="timed calls (default 5; the median is reported)")
     reward.add_argument("--report", default=None, help="write the JSON report here")
     reward.set_defaults(func=run_bench_reward)
+    for one in (mine, reward):
+        _args.one_line_errors(one)
 
 
 def _threads() -> None:
@@ -104,12 +121,15 @@ def run_evaluate(args) -> int:
     _threads()
     from sonographer.models.datasets import load_demonstrations
     from sonographer.models.evaluation import evaluate_demonstrations, plot_reward_curves
-    from sonographer.reporting import check_output_path, write_json_report
+    from sonographer.reporting import check_distinct_inputs, check_output_path, write_json_report
 
+    check_distinct_inputs(args.demos, "--demos")
     inputs = [args.model, *args.demos]
-    for out in (args.report, args.plot):
+    for flag, out, suffixes in (("--report", args.report, (".json",)), ("--plot", args.plot, (".png", ".pdf", ".svg"))):
         if out:
-            check_output_path(out, inputs)
+            check_output_path(out, inputs, suffixes=suffixes, flag=flag)
+    if args.report and args.plot:
+        check_output_path(args.plot, [args.report], flag="--plot")
     demos = load_demonstrations(args.demos)
     scorer, distance, evaluation = _evaluate_model(args.model, demos, args.own_distance, args.frames)
     report = {"model": str(args.model), "method": scorer.method, **_scoring_record(scorer),
@@ -157,11 +177,12 @@ def run_compare(args) -> int:
     from sonographer.errors import SonographerError
     from sonographer.models.datasets import load_demonstrations
     from sonographer.models.evaluation import paired_differences
-    from sonographer.reporting import check_output_path, write_json_report
+    from sonographer.reporting import check_distinct_inputs, check_output_path, write_json_report
 
     first, second = args.models
+    check_distinct_inputs(args.demos, "--demos")
     if args.report:
-        check_output_path(args.report, [first, second, *args.demos])
+        check_output_path(args.report, [first, second, *args.demos], suffixes=(".json",), flag="--report")
     if first == second:
         raise SonographerError("--models names the same checkpoint twice; compare two different ones")
     demos = load_demonstrations(args.demos)
@@ -190,11 +211,12 @@ def run_calibrate(args) -> int:
     from sonographer.models.ranking import GlobalDistance, fit_global_distance, state_differences
     from sonographer.models.scoring import RewardScorer, fit_calibration
     from sonographer.models.train import tilt_prior_or_none
-    from sonographer.reporting import check_output_path, write_json_report
+    from sonographer.reporting import check_distinct_inputs, check_output_path, write_json_report
 
-    check_output_path(args.out, [args.model, *args.demos])
+    check_distinct_inputs(args.demos, "--demos")
+    check_output_path(args.out, [args.model, *args.demos], suffixes=(".pt",), flag="--out")
     if args.report:
-        check_output_path(args.report, [args.model, *args.demos, args.out])
+        check_output_path(args.report, [args.model, *args.demos, args.out], suffixes=(".json",), flag="--report")
     checkpoint = load_checkpoint(args.model)
     if checkpoint.training_state is not None:
         raise DataError(f"{args.model} is an unfinished training run; finish it before calibrating")
@@ -231,11 +253,12 @@ def _scoring_record(scorer) -> dict:
 
 def run_ensemble(args) -> int:
     from sonographer.models.checkpoint import load_checkpoint, make_ensemble, save_checkpoint
-    from sonographer.reporting import check_output_path, write_json_report
+    from sonographer.reporting import check_distinct_inputs, check_output_path, write_json_report
 
-    check_output_path(args.out, args.models)
+    check_distinct_inputs(args.models, "--models")
+    check_output_path(args.out, args.models, suffixes=(".pt",), flag="--out")
     if args.report:
-        check_output_path(args.report, [*args.models, args.out])
+        check_output_path(args.report, [*args.models, args.out], suffixes=(".json",), flag="--report")
     ensemble = make_ensemble([load_checkpoint(path) for path in args.models], args.shift_rows)
     save_checkpoint(args.out, ensemble)
     shifts = f", rows shifted by {ensemble.member_shift_rows}" if ensemble.member_shift_rows else ""
@@ -252,7 +275,10 @@ def run_ensemble(args) -> int:
 def run_bench_mine(args) -> int:
     _threads()
     from sonographer.models.mine import run_mine_bench
-    from sonographer.reporting import write_json_report
+    from sonographer.reporting import check_output_path, write_json_report
+
+    if args.report:
+        check_output_path(args.report, suffixes=(".json",), flag="--report")
 
     cases = []
     for d in args.dims:
@@ -289,7 +315,10 @@ def run_bench_reward(args) -> int:
     import numpy as np
 
     from sonographer.models.scoring import RewardScorer, default_checkpoint
-    from sonographer.reporting import write_json_report
+    from sonographer.reporting import check_output_path, write_json_report
+
+    if args.report:
+        check_output_path(args.report, [args.model] if args.model else [], suffixes=(".json",), flag="--report")
 
     path = args.model or default_checkpoint("vessel")
     scorer = RewardScorer.from_checkpoint(path, batch_size=args.batch)
