@@ -16,39 +16,36 @@ compounding and coarse planner + live reward + fine-search supervisor.
     - reward            # (1,) live reward
     - bmode_image       # abstract uint8 image
 
-:func:`MakeAcquisitionDiagram` builds it; :func:`RunScan` builds, runs it to the end and measures the
-result against the phantom's ground truth (:mod:`sonographer.planning.metrics`).
+:func:`MakeAcquisitionDiagram` builds it and returns :class:`AcquisitionHandles` (the parts a runner or
+a tool needs).  Running it to the end and measuring the result is :mod:`sonographer.planning.scan_run`;
+one experiment trial is :mod:`sonographer.planning.scan_trial`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from sonographer.errors import SonographerError
-from sonographer.imaging.presets import default_preset_name
 from sonographer.geometry import PROBE_WIDTH_M, ImageGeometry, probe_pose_from_vector
 from sonographer.planning.coarse import check_image_shape, model_input_size, slice_geometry
-from sonographer.planning.metrics import phantom_errors
+from sonographer.planning.motion import make_sweep_plan
 from sonographer.planning.scan_path import (ScanPath, check_region_on_surface, check_region_reachable,
                                             plan_scan_path)
 from sonographer.planning.tilt_prior import loop_tilt_prior
 from sonographer.scenario import Scenario
 from sonographer.systems.coarse_planner import CoarsePlannerSystem
 from sonographer.systems.reward_system import RewardSystem
-from sonographer.systems.fine_search_supervisor import DONE, FAILED, PHASES, FineSearchSupervisor, make_sweep_plan
+from sonographer.systems.fine_search_supervisor import DONE, FAILED, PHASES, FineSearchSupervisor
 from sonographer.systems.sweep_recorder import SweepRecorder
 
-from .station import MakeAcquisitionStation, SetStationInitialConfiguration, SolveProbeIK
+from .station import MakeAcquisitionStation, SolveProbeIK
 
 
 def region_points_Ph(scenario: Scenario, box_size_m: np.ndarray) -> np.ndarray:
@@ -103,7 +100,8 @@ class AcquisitionHandles:
 
 
 def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | None = None,
-                           video_period_s: float | None = 0.1, progress: bool = False):
+                           video_period_s: float | None = 0.1,
+                           progress: bool | Callable[[int, int], None] = False):
     """Builds the acquisition Diagram.
 
     Args:
@@ -114,7 +112,8 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
         meshcat: draw the station, the sweep path, candidate poses, chosen plane and live image.
         X_WI_start: the probe's start pose (default: 80 mm above the phantom centre).
         video_period_s: record every live image at this period for the B-mode video (None: no video).
-        progress: tqdm bar of the coarse planner.
+        progress: the coarse planner's progress: True for its own tqdm bar, or a callback
+            ``(batches done, batches in all)`` called after every scored batch (a runner's bar).
 
     Returns:
         ``(diagram, AcquisitionHandles)``.
@@ -124,7 +123,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
     """
     from sonographer.imaging.phantoms import get_phantom
     from sonographer.imaging.presets import get_preset
-    from sonographer.tracked.compounding import CompoundingConfig
+    from sonographer.tracked.compounding_config import CompoundingConfig
 
     scenario = dataclasses.replace(scenario, imaging=dataclasses.replace(scenario.imaging, enabled=True))
     im = scenario.imaging
@@ -199,6 +198,8 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
     loggers = {"contact_force": LogVectorOutput(station.GetOutputPort("contact_force"), builder, dt),
                "wrench": LogVectorOutput(station.GetOutputPort("wrench_measured"), builder, dt),
                "phase": LogVectorOutput(supervisor.GetOutputPort("phase"), builder, 0.01)}
+    for name, logger in loggers.items():
+        logger.set_name(f"{name}_logger")  # named in the Graphviz drawing (`sonographer diagram --acquisition`)
     visualizer = None
     if meshcat is not None:
         from sonographer.systems.acquisition_visualizer import AcquisitionVisualizer
@@ -221,258 +222,3 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
                                  sweep_plan=sweep_plan, X_WI_start=X_WI_start, q0=q0, live_geometry=live_geometry,
                                  loggers=loggers, visualizer=visualizer, tilt_prior=tilt_prior)
     return diagram, handles
-
-
-@dataclass
-class ScanResult:
-    """Everything a scan produced.
-
-    Attributes:
-        report: the JSON report (see docs/planning.md for the keys).
-        volume: the compounded sweep (a ``Volume`` in W) or None.
-        coarse: the ``CoarseResult`` or None.
-        sweep: the recorded ``TrackedSequence``.
-        video: the live frames (``TrackedSequence``) for the B-mode video, or None.
-        history: the fine search's visited poses and rewards.
-        X_WI_final: (4, 4) measured final probe pose.
-    """
-
-    report: dict[str, Any]
-    volume: Any
-    coarse: Any
-    sweep: Any
-    video: Any
-    history: list[dict]
-    X_WI_final: np.ndarray
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
-def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | None = None,
-            progress: bool = True, max_sim_time_s: float = 1200.0, video_period_s: float | None = 0.1,
-            realtime: bool = False) -> ScanResult:
-    """Builds the acquisition diagram, runs it until the supervisor is done (or fails), measures.
-
-    A run that ends in the supervisor's ``failed`` phase (safety stop, failed coarse plan) or does not
-    finish within ``max_sim_time_s`` still returns, with ``report["status"] == "failed"`` and the reason
-    in ``report["failure"]``.
-
-    Raises:
-        SonographerError: bad inputs (see :func:`MakeAcquisitionDiagram`); a coarse plan that finds no
-            valid virtual slice (``DataError``).
-    """
-    wall0 = time.perf_counter()
-    diagram, h = MakeAcquisitionDiagram(scenario, scorer, meshcat, X_WI_start, video_period_s,
-                                        progress=False)
-    build_s = time.perf_counter() - wall0
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    SetStationInitialConfiguration(h.station, h.station.GetMyMutableContextFromRoot(context), h.q0)
-    phase_port = diagram.GetOutputPort("phase")
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=None, desc="scan", unit=" sim s", leave=False, mininterval=1.0,
-                   bar_format="{desc}: {n:.1f} sim s [{elapsed}]")
-    marks = {"last": 0.0, "phase": -1}
-
-    def monitor(root_context):
-        t = root_context.get_time()
-        phase = int(phase_port.Eval(root_context)[0])
-        if phase != marks["phase"]:
-            marks["phase"] = phase
-            if bar is not None:
-                bar.set_description_str(f"scan [{PHASES[phase]}]")
-        if bar is not None and t - marks["last"] >= 0.5:
-            bar.update(t - marks["last"])
-            marks["last"] = t
-        if phase in (DONE, FAILED):
-            return EventStatus.ReachedTermination(None, PHASES[phase])
-        return EventStatus.Succeeded()
-
-    simulator.set_monitor(monitor)
-    if realtime:
-        simulator.set_target_realtime_rate(1.0)
-    try:
-        simulator.Initialize()
-        simulator.AdvanceTo(max_sim_time_s)
-    finally:
-        if bar is not None:
-            bar.close()
-    wall = time.perf_counter() - wall0
-    sim_t = context.get_time()
-    phase = int(phase_port.Eval(context)[0])
-    volume, coarse, compound_s, plan_error = h.planner.result(context)
-    summary = h.supervisor.summary(context)
-    failure = None
-    if phase != DONE:
-        failure = plan_error or ("the station's safety stop latched (contact force above the limit)"
-                                 if phase == FAILED else
-                                 f"the scan did not finish within {max_sim_time_s:.0f} s of simulated time "
-                                 f"(phase {PHASES[phase]})")
-    X_WI_final = diagram.GetOutputPort("X_WI").Eval(context).GetAsMatrix4()
-    errors = phantom_errors(h.phantom, h.X_WPh, X_WI_final).as_report() if phase == DONE else {
-        "e_d_mm": None, "e_r_deg": None, "e_3d_mm": None}
-    # The safety stop acts on the force magnitude, so report that (not only the component along z_I).
-    forces = np.linalg.norm(h.loggers["wrench"].FindLog(context).data()[3:6], axis=0)
-    kind_fine = h.supervisor.fine  # resolved for the phantom's kind by MakeAcquisitionDiagram
-    sweep = h.recorder.sequence(context)
-    video = h.video.sequence(context) if h.video is not None else None
-    report: dict[str, Any] = {
-        "status": "done" if phase == DONE else "failed", "failure": failure,
-        "phantom": h.phantom.name, "anatomy": h.phantom.kind, "target_kind": h.phantom.target_kind,
-        "phantom_pose": {"x_mm": scenario.phantom.x_mm, "y_mm": scenario.phantom.y_mm,
-                         "yaw_deg": scenario.phantom.yaw_deg},
-        **errors,
-        "max_force_N": float(np.max(forces)) if len(forces) else 0.0,
-        "safety_stopped": bool(diagram.GetOutputPort("safety_stopped").Eval(context)[0] > 0.5),
-        "n_coarse_images": None, "coarse_plan_s": None,
-        "fine_strategy": scenario.fine_search.strategy,
-        "fine_moves": summary["fine_moves"],
-        "fine_best_reward": summary["best_reward"],
-        "fine_best_score": summary["best_score"],
-        "fine_coarse_prior_weight": scenario.fine_search.coarse_prior_weight,
-        "fine_turn_margin": kind_fine.turn_margin,
-        "fine_coarse_prior_position": kind_fine.coarse_prior_position,
-        "fine_candidate_tilt_sigmas": kind_fine.candidate_tilt_sigmas,
-        "tilt_prior": h.tilt_prior.to_report() if h.tilt_prior is not None else None,
-        "sweep_frames": len(sweep),
-        "sweep_lines": int(len(h.path_W.lines)),
-        "compounding_s": compound_s if volume is not None else None,
-        "volume_shape_xyz": list(volume.shape_xyz) if volume is not None else None,
-        "sim_time_s": sim_t,
-        "build_s": build_s,
-        "total_wall_s": wall,
-        "realtime_factor": sim_t / wall if wall > 0 else None,
-        "final_offset": _offset_report(summary["final_offset"]),
-        "chosen_candidate": summary["chosen_candidate"],
-        "fine_corrections": summary["corrections"],
-    }
-    if coarse is not None:
-        timings = coarse.timings_s
-        coarse_errors = phantom_errors(h.phantom, h.X_WPh, coarse.pose)
-        report.update({
-            "n_coarse_images": coarse.n_images,
-            "coarse_plan_s": timings["total"],
-            "coarse_slice_ms_per_image": 1e3 * timings["slice"] / max(1, coarse.n_images),
-            "coarse_reward_ms_per_image": 1e3 * timings["score"] / max(1, coarse.n_images),
-            "coarse_slice_shape": list(coarse.slice_shape) if coarse.slice_shape else None,
-            "coarse_e_d_mm": coarse_errors.position_m * 1e3,
-            "coarse_e_r_deg": math.degrees(coarse_errors.rotation_rad),
-            "coarse_reward": coarse.reward, "coarse_smoothed_reward": coarse.smoothed_reward,
-            "coarse_pose_vector": _vector_report(coarse.vector)})
-        candidates = []
-        for k, (v, sm) in enumerate(zip(coarse.candidate_vectors, coarse.candidate_smoothed)):
-            e = phantom_errors(h.phantom, h.X_WPh, coarse.grid.poses(coarse.candidate_index[k][None])[0]
-                               if coarse.candidate_index is not None else coarse.pose)
-            live = summary["candidates"][k]["live_reward"] if k < len(summary["candidates"]) else None
-            penalty = float(h.tilt_prior.penalty(v[3])) if h.tilt_prior is not None else 0.0
-            candidates.append({"pose_vector": _vector_report(v), "smoothed_reward": float(sm), "live_reward": live,
-                               "tilt_penalty": penalty, "e_d_mm": e.position_m * 1e3, "e_r_deg": math.degrees(e.rotation_rad)})
-        report["coarse_candidates"] = candidates
-    return ScanResult(report=report, volume=volume, coarse=coarse, sweep=sweep, video=video,
-                      history=summary["history"], X_WI_final=X_WI_final,
-                      extra={"diagram": diagram, "simulator": simulator, "handles": h})
-
-
-def _vector_report(v: np.ndarray) -> dict[str, float]:
-    return {"x_mm": v[0] * 1e3, "y_mm": v[1] * 1e3, "z_mm": v[2] * 1e3, "rx_deg": math.degrees(v[3]),
-            "ry_deg": math.degrees(v[4]), "rz_deg": math.degrees(v[5])}
-
-
-def _offset_report(o: np.ndarray | None) -> dict[str, float] | None:
-    if o is None:
-        return None
-    return {"dx_mm": o[0] * 1e3, "dy_mm": o[1] * 1e3, "drz_deg": math.degrees(o[2]), "drx_deg": math.degrees(o[3])}
-
-
-def explicit_imaging_size(scenario_path) -> bool:
-    """True when the scenario file itself sets ``imaging.rows`` or ``imaging.cols``."""
-    import yaml
-
-    try:
-        raw = yaml.safe_load(Path(scenario_path).read_text()) or {}
-    except (OSError, yaml.YAMLError):
-        return False
-    imaging = raw.get("imaging") if isinstance(raw, dict) else None
-    return isinstance(imaging, dict) and ("rows" in imaging or "cols" in imaging)
-
-
-def match_live_image_size(scenario, scorer, scenario_path) -> None:
-    """Sets the live image size to the reward model's, unless the scenario file sets it (then a mismatch
-    is the user's to fix and the acquisition diagram refuses it with a clear error)."""
-    if not explicit_imaging_size(scenario_path):
-        scenario.imaging.rows, scenario.imaging.cols = (int(v) for v in scorer.image_shape)
-
-
-
-@dataclass(frozen=True)
-class ScanTrialSettings:
-    """What every trial of ``sonographer experiment`` shares (picklable, for worker processes).
-
-    Attributes:
-        scenario: scenario name or path (its phantom placement gives the rotation point).
-        models: anatomy -> checkpoint path ("" = the shipped model of that anatomy).
-        strategy: fine-search strategy, or "" for the scenario's.
-        max_sim_time_s: a trial that has not finished by then fails.
-    """
-
-    scenario: str = "default"
-    models: tuple[tuple[str, str], ...] = ()
-    strategy: str = ""
-    max_sim_time_s: float = 900.0
-
-
-_SCORERS: dict[str, Any] = {}
-
-
-def _trial_scorer(kind: str, settings: ScanTrialSettings):
-    from sonographer.models.scoring import RewardScorer, default_checkpoint
-
-    path = dict(settings.models).get(kind) or str(default_checkpoint(kind))
-    if path not in _SCORERS:  # one load per worker process
-        _SCORERS[path] = RewardScorer.from_checkpoint(path)
-    return _SCORERS[path]
-
-
-def scan_trial(settings: ScanTrialSettings, spec) -> dict[str, Any]:
-    """One experiment trial: the scenario with ``spec``'s phantom, rotation, seed and start pose.
-
-    The phantom is rotated by ``spec.phantom_yaw_deg`` about its placement point; organs use the
-    "exvivo" imaging preset and vessels "vascular"; the live image size follows the reward model unless
-    the scenario file sets ``imaging.rows/cols``.
-    Returns the trial's ``e_d_mm``, ``e_r_deg``, ``max_force_N``, ``fine_moves``, ``n_coarse_images``,
-    ``coarse_plan_s`` and its status.
-    """
-    from sonographer.imaging.phantoms import get_phantom
-    from sonographer.scenario import load_scenario
-
-    from .station import phantom_pose_in_world
-
-    from sonographer.scenario import resolve_scenario_path
-
-    scenario = load_scenario(settings.scenario)
-    phantom = get_phantom(spec.anatomy)
-    scorer = _trial_scorer(phantom.kind, settings)
-    rows, cols = scorer.image_shape
-    if explicit_imaging_size(resolve_scenario_path(settings.scenario)):
-        rows, cols = scenario.imaging.rows, scenario.imaging.cols  # a mismatch is then refused clearly
-    scenario = dataclasses.replace(
-        scenario, random_seed=spec.seed,
-        phantom=dataclasses.replace(scenario.phantom, name=spec.anatomy, yaw_deg=spec.phantom_yaw_deg),
-        imaging=dataclasses.replace(scenario.imaging, seed=spec.seed % (2 ** 31), rows=rows, cols=cols,
-                                    preset=default_preset_name(phantom.kind)))
-    if settings.strategy:
-        scenario = dataclasses.replace(scenario, fine_search=dataclasses.replace(scenario.fine_search,
-                                                                                 strategy=settings.strategy))
-    X_WPh = phantom_pose_in_world(scenario)
-    X_start = default_start_pose(X_WPh, spec.start_offset_m, spec.start_yaw_rad)
-    result = RunScan(scenario, scorer, X_WI_start=X_start, progress=False, video_period_s=None,
-                     max_sim_time_s=settings.max_sim_time_s)
-    r = result.report
-    keys = ("status", "failure", "e_d_mm", "e_r_deg", "e_3d_mm", "coarse_e_d_mm", "coarse_e_r_deg", "max_force_N",
-            "fine_moves", "n_coarse_images", "coarse_plan_s", "sim_time_s", "total_wall_s", "chosen_candidate",
-            "coarse_candidates", "fine_corrections")
-    out = {k: r.get(k) for k in keys}
-    if r["status"] != "done":
-        out["error"] = f"scan failed: {r['failure']}"
-    return out

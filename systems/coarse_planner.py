@@ -1,45 +1,58 @@
 """The coarse planner as a Drake system: compound the recorded sweep, score virtual slices, output the pose.
 
 Thin adapter over :func:`sonographer.tracked.compounding.compound` and
-:func:`sonographer.planning.coarse.coarse_plan_volume`.  When ``plan_request`` first reads 1, one
-discrete update compounds the ``sequence`` input into a volume in W, plans on it and keeps the
-:class:`~sonographer.planning.coarse.CoarseResult` (the work takes wall-clock seconds but no simulated
-time).  The volume and the result live in a per-context box in abstract state that only this update
-writes (see systems/sweep_recorder.py for the pattern); ``coarse_ready`` in discrete state tells the
-outputs to recompute.
+:func:`sonographer.planning.coarse.coarse_plan_volume`.  The first tick that reads ``plan_request`` at 1
+compounds the ``sequence`` input into a volume in W, plans on it and stores the outcome (the work takes
+wall-clock seconds but no simulated time).  The outcome is an immutable :class:`PlanOutcome` in abstract
+state, replaced once by an unrestricted update; it runs just after each tick (see
+:mod:`sonographer.systems.event_timing`), so the supervisor reads the result from its next tick on.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Callable
+from dataclasses import dataclass
+from typing import Any, Callable
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from sonographer.errors import DataError
 from sonographer.geometry import ImageGeometry
 from sonographer.planning.coarse import CoarseResult, coarse_plan_volume
 from sonographer.planning.config import CoarsePlannerConfig
 from sonographer.planning.tilt_prior import TiltPrior
+from sonographer.systems.event_timing import COMMIT_DELAY_S
 from sonographer.tracked.sequence import TrackedSequence
 
 
-class _PlanBox:
-    """Per-context result holder: the volume, the coarse result, timings, or the error message."""
+@dataclass(frozen=True, eq=False)
+class PlanOutcome:
+    """What planning produced: the volume, the coarse result and the compounding time, or the error.
 
-    def __init__(self) -> None:
-        self.volume = None
-        self.result: CoarseResult | None = None
-        self.compound_s = 0.0
-        self.error: str | None = None
+    Attributes:
+        volume: the compounded sweep (a ``Volume`` in W), or None.
+        result: the coarse result, or None (waiting, or planning failed).
+        compound_s: wall-clock seconds of the compounding.
+        error: the planning error's message, or None.
+        exception: the planning error itself, or None.
+    """
 
-    def __deepcopy__(self, memo) -> "_PlanBox":
-        out = _PlanBox()
-        out.volume, out.result, out.compound_s, out.error = self.volume, self.result, self.compound_s, self.error
-        return out
+    volume: Any = None
+    result: CoarseResult | None = None
+    compound_s: float = 0.0
+    error: str | None = None
+    exception: DataError | None = None
+
+    @property
+    def ready(self) -> float:
+        """0 waiting, 1 planned, -1 planning failed."""
+        return 1.0 if self.result is not None else (-1.0 if self.error is not None else 0.0)
+
+    def __deepcopy__(self, memo: dict) -> "PlanOutcome":
+        return self  # never changed once made: copies share it
 
 
 class CoarsePlannerSystem(LeafSystem):
@@ -85,54 +98,61 @@ class CoarsePlannerSystem(LeafSystem):
             frames=np.zeros((0, 1, 1), np.uint8), X_RefImage=np.zeros((0, 4, 4)), timestamps_s=np.zeros(0),
             pixel_spacing_m=np.ones(2))))
         self.DeclareVectorInputPort("plan_request", 1)
-        self._box = self.DeclareAbstractState(AbstractValue.Make(_PlanBox()))
-        self._ready = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
-        ready_ticket = {self.discrete_state_ticket(self._ready)}
+        self._outcome = self.DeclareAbstractState(AbstractValue.Make(PlanOutcome()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, COMMIT_DELAY_S, self._update)
+        # A failed plan is stored by the update and raised by this publish right after it, so the context
+        # keeps the error when the simulation stops.
+        self.DeclarePeriodicPublishEvent(period_s, COMMIT_DELAY_S, self._raise_error)
+        ticket = {self.abstract_state_ticket(self._outcome)}
         self.DeclareAbstractOutputPort("X_WI_coarse", lambda: AbstractValue.Make(RigidTransform()),
-                                       self._calc_pose, prerequisites_of_calc=ready_ticket)
-        self.DeclareVectorOutputPort("coarse_ready", 1,
-                                     lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._ready).get_value()[0]),
-                                     prerequisites_of_calc=ready_ticket)
-        self.DeclareVectorOutputPort("coarse_vector", 6, self._calc_vector, prerequisites_of_calc=ready_ticket)
+                                       self._calc_pose, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("coarse_ready", 1, lambda c, o: o.SetAtIndex(0, self._get(c).ready),
+                                     prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("coarse_vector", 6, self._calc_vector, prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("coarse_candidates", 6 * planner.candidates, self._calc_candidates,
-                                     prerequisites_of_calc=ready_ticket)
+                                     prerequisites_of_calc=ticket)
         self.DeclareAbstractOutputPort("coarse_result", lambda: AbstractValue.Make(None),
-                                       lambda c, o: o.set_value(c.get_abstract_state(self._box).get_value().result),
-                                       prerequisites_of_calc=ready_ticket)
+                                       lambda c, o: o.set_value(self._get(c).result),
+                                       prerequisites_of_calc=ticket)
 
-    def _update(self, context, discrete_state) -> None:
-        if context.get_discrete_state(self._ready).get_value()[0] != 0:
-            return
+    def _get(self, context) -> PlanOutcome:
+        return context.get_abstract_state(int(self._outcome)).get_value()
+
+    def _update(self, context, state) -> EventStatus:
+        if self._get(context).ready != 0:
+            return EventStatus.DidNothing()
         if self.GetInputPort("plan_request").Eval(context)[0] < 0.5:
-            return
-        box: _PlanBox = context.get_abstract_state(self._box).get_value()
+            return EventStatus.DidNothing()
         sequence: TrackedSequence = self.GetInputPort("sequence").Eval(context)
         try:
-            box.volume, box.result, box.compound_s = plan_from_sequence(
+            volume, result, compound_s = plan_from_sequence(
                 sequence, self._score, self._geometry, self._planner, self._compounding, self._progress,
                 self._input_size, self._tilt_prior)
-            discrete_state.set_value(self._ready, [1.0])
+            outcome = PlanOutcome(volume=volume, result=result, compound_s=compound_s)
         except DataError as error:
-            box.error = str(error)
-            discrete_state.set_value(self._ready, [-1.0])
-            if self._raise:
-                raise
+            outcome = PlanOutcome(error=str(error), exception=error)
+        state.get_mutable_abstract_state(int(self._outcome)).set_value(outcome)
+        return EventStatus.Succeeded()
+
+    def _raise_error(self, context) -> None:
+        outcome = self._get(context)
+        if self._raise and outcome.exception is not None:
+            raise outcome.exception
 
     def _calc_pose(self, context, output) -> None:
-        box: _PlanBox = context.get_abstract_state(self._box).get_value()
-        output.set_value(RigidTransform(box.result.pose) if box.result is not None else RigidTransform())
+        result = self._get(context).result
+        output.set_value(RigidTransform(result.pose) if result is not None else RigidTransform())
 
     def _calc_vector(self, context, output) -> None:
-        box: _PlanBox = context.get_abstract_state(self._box).get_value()
-        output.SetFromVector(box.result.vector if box.result is not None else np.zeros(6))
+        result = self._get(context).result
+        output.SetFromVector(result.vector if result is not None else np.zeros(6))
 
     def _calc_candidates(self, context, output) -> None:
-        box: _PlanBox = context.get_abstract_state(self._box).get_value()
+        result = self._get(context).result
         out = np.zeros((self._planner.candidates, 6))
-        if box.result is not None:
+        if result is not None:
             out[:] = np.nan
-            vectors = box.result.candidate_vectors[:self._planner.candidates]
+            vectors = result.candidate_vectors[:self._planner.candidates]
             out[:len(vectors)] = vectors
         output.SetFromVector(out.reshape(-1))
 
@@ -147,8 +167,8 @@ class CoarsePlannerSystem(LeafSystem):
             context = self.GetMyContextFromRoot(root_context)
         except RuntimeError:
             context = root_context
-        box: _PlanBox = context.get_abstract_state(self._box).get_value()
-        return box.volume, box.result, box.compound_s, box.error
+        outcome = self._get(context)
+        return outcome.volume, outcome.result, outcome.compound_s, outcome.error
 
 
 def plan_from_sequence(sequence: TrackedSequence, score, geometry: ImageGeometry, planner: CoarsePlannerConfig,

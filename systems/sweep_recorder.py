@@ -1,37 +1,56 @@
 """Records the tracked B-mode frames of a sweep into a :class:`~sonographer.tracked.sequence.TrackedSequence`.
 
-Storage: the frames go into a per-context buffer held in abstract state and appended to in place by a
-periodic discrete update, which also counts the frames in discrete state; outputs depend on that count,
-so Drake's caches see every change while the buffer itself is never copied per frame (an unrestricted
-update would clone it at every event).  The same pattern as Drake's own log sinks (per-context logs).
+Storage: the frames are an immutable :class:`~sonographer.planning.append_log.AppendLog` of
+:class:`RecordedFrame` in abstract state; each recorded frame replaces it by the log one frame longer,
+which shares the earlier frames (O(1) per frame, and a cloned Context shares the log).  Each period a
+discrete update samples whether to record and the probe's pose and force, and an unrestricted update
+just after it appends the frame with the image of the same tick (see
+:mod:`sonographer.systems.event_timing`).
 """
 
 from __future__ import annotations
 
-import copy
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import EventStatus, LeafSystem
 
+from sonographer.planning.append_log import AppendLog
+from sonographer.systems.event_timing import COMMIT_DELAY_S
 from sonographer.tracked.sequence import TrackedSequence
 
+# The sample group: [t, record 0/1, contact force, X_WI (16, row-major)].
+_T, _RECORD, _FORCE, _X = 0, 1, 2, slice(3, 19)
+_SAMPLE_SIZE = 19
 
-class _Frames:
-    """The per-context frame buffer (lists of arrays; copied only when a context is cloned)."""
 
-    def __init__(self) -> None:
-        self.frames: list[np.ndarray] = []
-        self.X_WImage: list[np.ndarray] = []
-        self.X_WI: list[np.ndarray] = []
-        self.times: list[float] = []
-        self.forces: list[float] = []
+@dataclass(frozen=True, eq=False)
+class RecordedFrame:
+    """One recorded frame (arrays read-only).
 
-    def __deepcopy__(self, memo) -> "_Frames":
-        out = _Frames()
-        for name in ("frames", "X_WImage", "X_WI", "times", "forces"):
-            setattr(out, name, copy.copy(getattr(self, name)))
-        return out
+    Attributes:
+        image: uint8 (rows, cols) B-mode image.
+        X_WImage: (4, 4) pixel (col, row, 0, 1) -> W, metres.
+        X_WI: (4, 4) probe imaging frame in W.
+        time_s: simulated time of the frame, s.
+        force_N: measured contact force, N.
+    """
+
+    image: np.ndarray
+    X_WImage: np.ndarray
+    X_WI: np.ndarray
+    time_s: float
+    force_N: float
+
+    def __deepcopy__(self, memo: dict) -> "RecordedFrame":
+        return self
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
 
 
 class SweepRecorder(LeafSystem):
@@ -62,36 +81,50 @@ class SweepRecorder(LeafSystem):
         self._min_force = float(min_force_N)
         self.DeclareAbstractInputPort("bmode_image", AbstractValue.Make(np.zeros((1, 1), np.uint8)))
         self.DeclareAbstractInputPort("X_WImage", AbstractValue.Make(np.eye(4)))
-        from pydrake.math import RigidTransform
         self.DeclareAbstractInputPort("X_WI", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorInputPort("contact_force", 1)
         self.DeclareVectorInputPort("record", 1)
-        self._buffer = self.DeclareAbstractState(AbstractValue.Make(_Frames()))
-        self._count = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._record)
+        self._sample = self.DeclareDiscreteState(np.full(_SAMPLE_SIZE, np.nan))
+        self._frames = self.DeclareAbstractState(AbstractValue.Make(AppendLog()))
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._take_sample)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, COMMIT_DELAY_S, self._commit)
+        frames_ticket = {self.abstract_state_ticket(self._frames)}
         self.DeclareAbstractOutputPort("sequence", lambda: AbstractValue.Make(_empty_sequence(self._spacing)),
-                                       self._calc_sequence,
-                                       prerequisites_of_calc={self.discrete_state_ticket(self._count)})
-        self.DeclareVectorOutputPort("n_frames", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(0).get_value()[0]),
-                                     prerequisites_of_calc={self.discrete_state_ticket(self._count)})
+                                       self._calc_sequence, prerequisites_of_calc=frames_ticket)
+        self.DeclareVectorOutputPort("n_frames", 1, lambda c, o: o.SetAtIndex(0, float(len(self._log(c)))),
+                                     prerequisites_of_calc=frames_ticket)
 
-    def _record(self, context, discrete_state) -> None:
-        if self.GetInputPort("record").Eval(context)[0] < 0.5:
-            return
-        force = float(self.GetInputPort("contact_force").Eval(context)[0])
-        if force < self._min_force:
-            return
-        buf: _Frames = context.get_abstract_state(self._buffer).get_value()
-        buf.frames.append(np.array(self.GetInputPort("bmode_image").Eval(context), dtype=np.uint8, copy=True))
-        buf.X_WImage.append(np.array(self.GetInputPort("X_WImage").Eval(context), dtype=float, copy=True))
-        buf.X_WI.append(self.GetInputPort("X_WI").Eval(context).GetAsMatrix4())
-        buf.times.append(context.get_time())
-        buf.forces.append(force)
-        discrete_state.set_value(self._count, [len(buf.frames)])
+    def _log(self, context) -> AppendLog:
+        return context.get_abstract_state(int(self._frames)).get_value()
+
+    def _take_sample(self, context, discrete_state) -> EventStatus:
+        """Whether this tick's frame is recorded (``record`` on and the probe in contact), with the tick's
+        probe pose and force."""
+        sample = np.zeros(_SAMPLE_SIZE)
+        sample[_T] = context.get_time()
+        if self.GetInputPort("record").Eval(context)[0] >= 0.5:
+            force = float(self.GetInputPort("contact_force").Eval(context)[0])
+            if force >= self._min_force:
+                sample[_RECORD], sample[_FORCE] = 1.0, force
+                sample[_X] = self.GetInputPort("X_WI").Eval(context).GetAsMatrix4().reshape(-1)
+        discrete_state.set_value(int(self._sample), sample)
+        return EventStatus.Succeeded()
+
+    def _commit(self, context, state) -> EventStatus:
+        """Appends the sampled frame with the image of its tick."""
+        sample = context.get_discrete_state(int(self._sample)).get_value()
+        if not sample[_RECORD] > 0.5:
+            return EventStatus.DidNothing()
+        frame = RecordedFrame(
+            image=_read_only(np.array(self.GetInputPort("bmode_image").Eval(context), dtype=np.uint8, copy=True)),
+            X_WImage=_read_only(np.array(self.GetInputPort("X_WImage").Eval(context), dtype=float, copy=True)),
+            X_WI=_read_only(np.array(sample[_X], dtype=float).reshape(4, 4)),
+            time_s=float(sample[_T]), force_N=float(sample[_FORCE]))
+        state.get_mutable_abstract_state(int(self._frames)).set_value(self._log(context).append(frame))
+        return EventStatus.Succeeded()
 
     def _calc_sequence(self, context, output) -> None:
-        buf: _Frames = context.get_abstract_state(self._buffer).get_value()
-        output.set_value(frames_to_sequence(buf, self._spacing))
+        output.set_value(frames_to_sequence(self._log(context).items(), self._spacing))
 
     def sequence(self, context) -> TrackedSequence:
         """The recorded sequence in ``context`` (this system's context or the root's)."""
@@ -109,11 +142,13 @@ def _empty_sequence(spacing: np.ndarray) -> TrackedSequence:
                            timestamps_s=np.zeros(0), pixel_spacing_m=spacing)
 
 
-def frames_to_sequence(buf: _Frames, spacing: np.ndarray) -> TrackedSequence:
-    """The buffer as a TrackedSequence in W (empty when nothing was recorded)."""
-    if not buf.frames:
+def frames_to_sequence(frames: list[RecordedFrame], spacing: np.ndarray) -> TrackedSequence:
+    """The frames, oldest first, as a TrackedSequence in W (empty when there is none)."""
+    if not frames:
         return _empty_sequence(spacing)
-    return TrackedSequence(frames=np.stack(buf.frames), X_RefImage=np.stack(buf.X_WImage),
-                           timestamps_s=np.asarray(buf.times), pixel_spacing_m=spacing,
-                           X_RefProbe=np.stack(buf.X_WI), contact_force_N=np.asarray(buf.forces),
+    return TrackedSequence(frames=np.stack([f.image for f in frames]),
+                           X_RefImage=np.stack([f.X_WImage for f in frames]),
+                           timestamps_s=np.array([f.time_s for f in frames]), pixel_spacing_m=spacing,
+                           X_RefProbe=np.stack([f.X_WI for f in frames]),
+                           contact_force_N=np.array([f.force_N for f in frames]),
                            metadata={"source": "sonographer SweepRecorder", "reference_frame": "W"})

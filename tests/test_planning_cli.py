@@ -56,7 +56,7 @@ class _Scorer:
 
 
 def test_live_image_size_follows_the_model_unless_the_scenario_sets_it(tmp_path):
-    from sonographer.diagrams.acquisition import explicit_imaging_size, match_live_image_size
+    from sonographer.planning.scan_setup import explicit_imaging_size, match_live_image_size
     from sonographer.scenario import load_scenario
 
     plain = tmp_path / "plain.yaml"

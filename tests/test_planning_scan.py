@@ -122,7 +122,7 @@ def _pinned(report):
 
 @pytest.mark.slow
 def test_short_scan_regression():
-    from sonographer.diagrams.acquisition import RunScan
+    from sonographer.planning.scan_run import RunScan
 
     result = RunScan(short_scan_scenario(), DarkBandScorer(), progress=False, video_period_s=None)
     r = result.report
@@ -168,17 +168,16 @@ fine_search: {max_moves: 6, settle_s: 0.15}
 @pytest.mark.slow
 def test_experiment_trial_on_a_rotated_phantom(tmp_path):
     """One experiment trial through scan_trial: phantom yawed 30 deg, random start pose, stand-in model."""
-    from sonographer.diagrams import acquisition
     from sonographer.planning.experiment import ExperimentConfig, make_trials, run_trials, summarize
+    from sonographer.planning.scan_trial import ScanTrialSettings, ScorerCache, scan_trial
 
     scenario = tmp_path / "short.yaml"
     scenario.write_text(SHORT_SCENARIO_YAML)
-    acquisition._SCORERS["stand-in"] = DarkBandScorer()
-    settings = acquisition.ScanTrialSettings(scenario=str(scenario), models=(("vessel", "stand-in"),),
-                                             max_sim_time_s=120.0)
+    scorers = ScorerCache({"stand-in": DarkBandScorer()})
+    settings = ScanTrialSettings(scenario=str(scenario), models=(("vessel", "stand-in"),), max_sim_time_s=120.0)
     config = ExperimentConfig(anatomies=["vessel_seen"], rotations_deg=[30.0], trials=1, seed=3)
     spec, = make_trials(config)
-    rows = run_trials([spec], __import__("functools").partial(acquisition.scan_trial, settings), progress=False)
+    rows = run_trials([spec], __import__("functools").partial(scan_trial, settings, scorers=scorers), progress=False)
     row = rows[0]
     assert row["error"] is None, row["error"]
     n_cand = len(row["coarse_candidates"])

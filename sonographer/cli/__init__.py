@@ -19,6 +19,7 @@ import sys
 from typing import Sequence
 
 from sonographer import __version__
+from sonographer.cli._args import one_line_errors
 from sonographer.errors import SonographerError
 
 
@@ -45,7 +46,17 @@ def build_parser() -> argparse.ArgumentParser:
             module.register(subparsers)
         if hasattr(module, "register_bench"):
             module.register_bench(bench_subparsers)
+    _one_line_errors_everywhere(parser)
     return parser
+
+
+def _one_line_errors_everywhere(parser: argparse.ArgumentParser) -> None:
+    """Every parser of the command tree reports a usage error as one line with exit code 2."""
+    one_line_errors(parser)
+    for action in parser._actions:  # argparse keeps sub-parsers only here
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in set(action.choices.values()):
+                _one_line_errors_everywhere(sub)
 
 
 def _print_help(parser: argparse.ArgumentParser) -> int:
@@ -56,7 +67,10 @@ def _print_help(parser: argparse.ArgumentParser) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console command; returns the process exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # --help, --version, or a usage error already printed as one line
+        return int(stop.code or 0)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

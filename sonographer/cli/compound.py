@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+from sonographer.cli import _args
+
 FILL_METHODS = ("config", "off", "stick", "distance", "nearest", "gaussian")
 
 
@@ -33,7 +35,7 @@ def register(subparsers) -> None:
     parser.add_argument("--sweep", required=True, help="tracked sequence file (.igs.mha, .igs.nrrd, .seq.nrrd)")
     parser.add_argument("--config", default=None,
                         help="PLUS device-set XML (ImageToProbe calibration, VolumeReconstruction settings)")
-    parser.add_argument("--spacing", type=float, default=None, metavar="MM",
+    parser.add_argument("--spacing", type=_args.FiniteFloat(0.01, 100.0, unit="mm"), default=None, metavar="MM",
                         help="isotropic output voxel size, mm (default: the config's OutputSpacing, else 0.5)")
     parser.add_argument("--interpolation", choices=("linear", "nearest"), default=None,
                         help="pixel splat (default: the config's, else linear)")
@@ -43,7 +45,7 @@ def register(subparsers) -> None:
                         help="hole filling: config (the config's HoleFilling, default), off, stick (PLUS STICK, "
                              "length 9), distance (inverse-distance 5^3 kernel), nearest (nearest known voxels, "
                              "5^3), gaussian (5^3, sigma 0.667 voxel)")
-    parser.add_argument("--clip", type=int, nargs=4, default=None, metavar=("X", "Y", "W", "H"),
+    parser.add_argument("--clip", type=_args.non_negative_int, nargs=4, default=None, metavar=("X", "Y", "W", "H"),
                         help="clip rectangle in pixels: origin column, row, width, height")
     parser.add_argument("--reference-frame", default=None,
                         help="PLUS reference coordinate frame (default: the config's, else Reference)")
@@ -59,7 +61,7 @@ def register(subparsers) -> None:
         description="Compare two volumes on the same grid voxel by voxel (PLUS's and IGSIO's test measures).")
     compare.add_argument("a", help="first volume (.mha/.nrrd)")
     compare.add_argument("b", help="second volume (.mha/.nrrd)")
-    compare.add_argument("--tolerance", type=int, default=2, help="grey-level tolerance (default 2)")
+    compare.add_argument("--tolerance", type=_args.IntRange(0, 255, "a grey-level tolerance"), default=2, help="grey-level tolerance (default 2)")
     compare.add_argument("--report", default=None, help="write the JSON report here")
     compare.set_defaults(func=run_compare_command)
 
@@ -73,7 +75,7 @@ def register_bench(bench_subparsers) -> None:
                              "else ../shared/data/plus next to the repository)")
     parser.add_argument("--configs", nargs="+", default=["LN_MAXI", "NN_MEAN"],
                         help="PLUS test configs to time (default: LN_MAXI NN_MEAN)")
-    parser.add_argument("--repeats", type=int, default=3, help="timed runs per config (default 3)")
+    parser.add_argument("--repeats", type=_args.IntRange(1, 100, "a count"), default=3, help="timed runs per config (default 3)")
     parser.add_argument("--report", default=None, help="write the JSON report here")
     parser.set_defaults(func=run_bench_command)
 

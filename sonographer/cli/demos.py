@@ -55,8 +55,6 @@ def register(subparsers) -> None:
     clean.add_argument("--test", choices=["hotelling", "chi2"], default="hotelling")
     clean.add_argument("--report", default=None, help="write the JSON report here")
     clean.set_defaults(func=run_clean)
-    for one in (parser, rec, clean):
-        _args.one_line_errors(one)
 
 
 def run_record(args) -> int:

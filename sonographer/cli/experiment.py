@@ -22,6 +22,8 @@ import argparse
 import json
 import sys
 
+from sonographer.cli import _args
+
 
 def register(subparsers) -> None:
     """Adds ``sonographer experiment``."""
@@ -33,10 +35,10 @@ def register(subparsers) -> None:
     parser.add_argument("--scenario", default="default", help="scenario name or YAML path (default: default)")
     parser.add_argument("--anatomies", nargs="+", default=["vessel_seen", "kidney_seen", "heart_seen"],
                         help="phantom names (default: vessel_seen kidney_seen heart_seen)")
-    parser.add_argument("--rotations", nargs="+", type=float, default=[0.0, 30.0, 60.0, 90.0],
+    parser.add_argument("--rotations", nargs="+", type=_args.FiniteFloat(-360.0, 360.0, unit="deg"), default=[0.0, 30.0, 60.0, 90.0],
                         help="phantom rotations about the vertical, degrees (default: 0 30 60 90)")
     parser.add_argument("--trials", type=int, default=5, help="trials per anatomy and rotation (default 5)")
-    parser.add_argument("--seed", type=int, default=0, help="experiment seed (default 0)")
+    parser.add_argument("--seed", type=_args.seed, default=0, help="experiment seed (default 0)")
     parser.add_argument("--strategy", default=None, choices=("grid", "pattern", "golden"),
                         help="fine-search strategy (default: the scenario's)")
     parser.add_argument("--model", action="append", default=[], metavar="ANATOMY=CKPT",
@@ -44,10 +46,10 @@ def register(subparsers) -> None:
     parser.add_argument("--multi-phantom-models", action="store_true",
                         help="use the shipped multi-phantom reward models (trained on the seen and randomized "
                              "phantoms) for the anatomies without --model")
-    parser.add_argument("--processes", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--processes", type=_args.IntRange(1, 256, "a count"), default=1, help="worker processes (default 1)")
     parser.add_argument("--ray", default=None, metavar="ADDRESS",
                         help="run the trials on a Ray cluster at ADDRESS ('local' starts one; needs the ray extra)")
-    parser.add_argument("--max-sim-s", type=float, default=900.0,
+    parser.add_argument("--max-sim-s", type=_args.FiniteFloat(0.0, 86400.0, low_open=True, unit="s"), default=900.0,
                         help="a trial not finished after this much simulated time fails (default 900)")
     parser.add_argument("--report", default="experiment.json", help="JSON report (default experiment.json)")
     parser.add_argument("--plot", default=None, metavar="PNG", help="error figure (default: next to the report)")
@@ -90,7 +92,7 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     import functools
     from pathlib import Path
 
-    from sonographer.diagrams.acquisition import ScanTrialSettings, scan_trial
+    from sonographer.planning.scan_trial import ScanTrialSettings, ScorerCache, scan_trial
     from sonographer.errors import DataError, SonographerError
     from sonographer.imaging.phantoms import get_phantom
     from sonographer.planning.experiment import ExperimentConfig, plot_errors, run_experiment
@@ -133,7 +135,8 @@ def run_experiment_command(args: argparse.Namespace) -> int:
             with partial_path.open("a") as f:
                 f.write(json.dumps(to_jsonable({**result, "run_settings": run_settings})) + "\n")
 
-        out = run_experiment(config, functools.partial(scan_trial, settings), progress=True, on_result=append,
+        trial = functools.partial(scan_trial, settings, scorers=ScorerCache())  # one load per model in-process
+        out = run_experiment(config, trial, progress=True, on_result=append,
                              finished=finished)
         if args.resume:
             print(f"experiment: {out['resumed']} trial(s) from {partial_path}, "

@@ -48,7 +48,6 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="output PNG")
     p.add_argument("--report", default=None, help="write a JSON report here")
     p.set_defaults(func=run_image)
-    _args.one_line_errors(p)
 
     v = subparsers.add_parser(
         "validate-imaging", help="compare the B-mode model with pymust (SIMUS) on the shared cyst phantom",
@@ -62,7 +61,6 @@ def register(subparsers) -> None:
     v.add_argument("--figure", default=None, help="write a PNG of both envelope images here")
     v.add_argument("--report", default="validate_imaging.json", help="JSON report (default validate_imaging.json)")
     v.set_defaults(func=run_validate)
-    _args.one_line_errors(v)
 
 
 def register_bench(bench_subparsers) -> None:
@@ -76,7 +74,6 @@ def register_bench(bench_subparsers) -> None:
     b.add_argument("--slices", type=_args.IntRange(1, 4096, "a count"), default=64, help="poses per slicing batch (default 64)")
     b.add_argument("--report", default=None, help="write the JSON report here")
     b.set_defaults(func=run_bench)
-    _args.one_line_errors(b)
 
 
 # ------------------------------------------------------------------------------------------ image

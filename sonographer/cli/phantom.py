@@ -26,7 +26,6 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, help="output PNG")
     p.add_argument("--report", default=None, help="write a JSON report here")
     p.set_defaults(func=run_phantom)
-    _args.one_line_errors(p)
 
 
 def run_phantom(args: argparse.Namespace) -> int:

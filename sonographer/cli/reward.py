@@ -64,8 +64,6 @@ def register(subparsers) -> None:
                           "for five networks; an ensemble given alone is re-made with these shifts")
     ens.add_argument("--report", default=None, help="write the JSON report here")
     ens.set_defaults(func=run_ensemble)
-    for one in (ev, cmp, cal, ens):
-        _args.one_line_errors(one)
     from sonographer.cli import _reward_analysis  # end-frames, row-shifts, contact-loss, paired, targets, ...
 
     _reward_analysis.register(sub)
@@ -107,8 +105,6 @@ def register_bench(bench_subparsers) -> None:
                         help="timed calls (default 5; the median is reported)")
     reward.add_argument("--report", default=None, help="write the JSON report here")
     reward.set_defaults(func=run_bench_reward)
-    for one in (mine, reward):
-        _args.one_line_errors(one)
 
 
 def _threads() -> None:

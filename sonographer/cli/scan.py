@@ -3,6 +3,9 @@
 Examples::
 
     sonographer scan                                   # default vessel phantom, shipped reward model
+    sonographer scan --scenario kidney                 # the built-in kidney scenario (also: vessel, heart)
+    sonographer scan --phantom kidney_seen --yaw-deg 30          # that phantom, turned 30 deg, its model
+    sonographer scan --phantom heart_seen --x-mm 600 --y-mm -50  # placed elsewhere on the table
     sonographer scan --scenario my.yaml --model ckpt.pt --report scan.json
     sonographer scan --strategy grid                   # the paper's 625-move fine search
     sonographer scan --html scan.html --meshcat        # replay page / live view
@@ -17,6 +20,8 @@ import math
 import sys
 from pathlib import Path
 
+from sonographer.cli import _args
+
 
 def register(subparsers) -> None:
     """Adds ``sonographer scan``."""
@@ -26,7 +31,21 @@ def register(subparsers) -> None:
                     "plan the coarse pose on virtual slices scored by the reward model, approach it and "
                     "fine-search the live image reward; print e_d, e_r and the timings and write the report, "
                     "the compounded volume and a B-mode video of the run.")
-    parser.add_argument("--scenario", default="default", help="built-in scenario name or YAML path (default: default)")
+    parser.add_argument("--scenario", default="default",
+                        help="built-in scenario name (default, imaging, vessel, kidney, heart) or YAML path "
+                             "(default: default)")
+    parser.add_argument("--phantom", default=None, metavar="NAME",
+                        help="scan this phantom instead of the scenario's (e.g. kidney_seen, heart_random_3); "
+                             "imaged with its anatomy's preset and scored by its anatomy's model")
+    parser.add_argument("--yaw-deg", type=float, default=None, metavar="D",
+                        help="turn the phantom by D degrees about the table normal, in [-180, 180] "
+                             "(default: the scenario's phantom.yaw_deg)")
+    parser.add_argument("--x-mm", type=float, default=None, metavar="X",
+                        help="phantom position x on the table in the world frame, mm, in [-300, 1000] "
+                             "(default: the scenario's phantom.x_mm)")
+    parser.add_argument("--y-mm", type=float, default=None, metavar="Y",
+                        help="phantom position y on the table in the world frame, mm, in [-600, 600] "
+                             "(default: the scenario's phantom.y_mm)")
     parser.add_argument("--model", default=None, metavar="CKPT",
                         help="reward checkpoint (default: the shipped model for the phantom's anatomy)")
     parser.add_argument("--multi-phantom-model", action="store_true",
@@ -35,13 +54,13 @@ def register(subparsers) -> None:
     parser.add_argument("--strategy", default=None, choices=("grid", "pattern", "golden"),
                         help="fine-search strategy (default: the scenario's fine_search.strategy)")
     parser.add_argument("--out", default="scan_output", metavar="DIR",
-                        help="folder for the volume (volume.nrrd), the B-mode video (bmode.mp4) and, without "
-                             "--report, report.json (default: scan_output)")
+                        help="folder for the volume (volume.nrrd), the B-mode video (bmode.mp4), the run's log "
+                             "(scan.log) and, without --report, report.json (default: scan_output)")
     parser.add_argument("--report", default=None, help="write the JSON report here (default: DIR/report.json)")
     parser.add_argument("--meshcat", action="store_true",
                         help="serve a live Meshcat view on localhost and run at real-time speed")
     parser.add_argument("--html", default=None, metavar="PATH", help="write a self-contained HTML replay")
-    parser.add_argument("--seed", type=int, default=None, help="override the scenario's random_seed (speckle)")
+    parser.add_argument("--seed", type=_args.seed, default=None, help="override the scenario's random_seed (speckle)")
     parser.set_defaults(func=run_scan_command)
 
 
@@ -57,10 +76,10 @@ def register_bench(bench_subparsers) -> None:
         "fine-search", help="fine-search strategies on the live-image reward without the robot: moves and errors")
     parser.add_argument("--model", default=None, metavar="CKPT", help="reward checkpoint (default: shipped, by anatomy)")
     parser.add_argument("--phantom", default="vessel_seen", help="phantom (default vessel_seen)")
-    parser.add_argument("--starts", type=int, default=5, help="random coarse poses around the truth (default 5)")
-    parser.add_argument("--start-error-mm", type=float, default=6.0, help="start offset range in x, y, mm (default 6)")
-    parser.add_argument("--start-error-deg", type=float, default=6.0, help="start offset range in R_z, R_x, deg (default 6)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the start poses and the speckle (default 0)")
+    parser.add_argument("--starts", type=_args.IntRange(1, 1000, "a count"), default=5, help="random coarse poses around the truth (default 5)")
+    parser.add_argument("--start-error-mm", type=_args.FiniteFloat(0.0, 50.0, unit="mm"), default=6.0, help="start offset range in x, y, mm (default 6)")
+    parser.add_argument("--start-error-deg", type=_args.FiniteFloat(0.0, 90.0, unit="deg"), default=6.0, help="start offset range in R_z, R_x, deg (default 6)")
+    parser.add_argument("--seed", type=_args.seed, default=0, help="seed of the start poses and the speckle (default 0)")
     parser.add_argument("--report", default=None, help="write the JSON report here")
     parser.set_defaults(func=run_bench_fine_search)
 
@@ -75,10 +94,24 @@ def load_scorer(model: str | None, anatomy: str, multi_phantom: bool = False):
 
 
 def scan_scenario(args):
-    """The scenario of the command line, with its overrides applied."""
+    """The scenario of the command line, with its overrides applied: the phantom and its placement
+    (:func:`sonographer.planning.scan_setup.place_phantom`, as the experiment trials place it), the
+    fine-search strategy and the seed.
+
+    Raises:
+        SonographerError: a bad scenario, an unknown phantom, a non-finite or off-table placement.
+    """
+    from sonographer.planning.scan_setup import check_placement, place_phantom
     from sonographer.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    yaw, x, y = (getattr(args, k, None) for k in ("yaw_deg", "x_mm", "y_mm"))
+    check_placement(yaw, x, y, flags=("--yaw-deg", "--x-mm", "--y-mm"))
+    phantom = getattr(args, "phantom", None)
+    if phantom is not None:
+        from sonographer.imaging.phantoms import get_phantom
+
+        get_phantom(phantom)  # an unknown name is refused before the scenario is read
+    scenario = place_phantom(load_scenario(args.scenario), phantom, yaw_deg=yaw, x_mm=x, y_mm=y)
     if getattr(args, "strategy", None):
         scenario.fine_search.strategy = args.strategy
     if getattr(args, "seed", None) is not None:
@@ -118,48 +151,69 @@ def write_video(frames, path: Path, fps: float) -> Path:
 
 
 def run_scan_command(args: argparse.Namespace) -> int:
-    import torch
-
-    torch.set_num_threads(1)
-    from sonographer.diagrams.acquisition import RunScan, match_live_image_size
-    from sonographer.imaging.phantoms import get_phantom
-    from sonographer.cli._meshcat import start_meshcat, write_html_replay
+    """Handler of ``sonographer scan``: validates the flags, runs the loop, writes and lists its files."""
     from sonographer.errors import SonographerError
-    from sonographer.reporting import check_output_path, write_json_report
-    from sonographer.scenario import resolve_scenario_path
-    from sonographer.tracked.volume import write_volume
 
     if args.model and args.multi_phantom_model:
         raise SonographerError("give --model CKPT or --multi-phantom-model, not both")
-    scenario = scan_scenario(args)
+    scenario = scan_scenario(args)  # flags are checked before torch and Drake load
+    import torch
+
+    torch.set_num_threads(1)
+    from sonographer.cli._meshcat import frame_phantom, start_meshcat, write_html_replay
+    from sonographer.diagrams.station import phantom_pose_in_world
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.planning.scan_run import RunScan, phase_log_lines
+    from sonographer.planning.scan_setup import match_live_image_size
+    from sonographer.reporting import atomic_write_bytes, check_output_path, write_json_report
+    from sonographer.scenario import resolve_scenario_path
+    from sonographer.tracked.volume import write_volume
+
     phantom = get_phantom(scenario.phantom.name)
     scorer, model_path = load_scorer(args.model, phantom.kind, args.multi_phantom_model)
-    match_live_image_size(scenario, scorer, resolve_scenario_path(args.scenario))  # unless the file sets it
-    inputs = [resolve_scenario_path(args.scenario), model_path]
+    scenario_path = resolve_scenario_path(args.scenario)
+    match_live_image_size(scenario, scorer, scenario_path)  # unless the file sets it
+    inputs = [scenario_path, model_path]
     out = Path(args.out)
     report_path = check_output_path(args.report or out / "report.json", inputs)
     volume_path = check_output_path(out / "volume.nrrd", inputs)
     video_path = check_output_path(out / "bmode.mp4", inputs)
+    log_path = check_output_path(out / "scan.log", inputs)
     if args.html:
         check_output_path(args.html, inputs)
     meshcat = start_meshcat("scan", args.meshcat, args.html, scenario.visualization.publish_period_s)
+    if meshcat is not None:
+        frame_phantom(meshcat, phantom_pose_in_world(scenario), phantom.box_size_m)
     result = RunScan(scenario, scorer, meshcat, progress=True, realtime=args.meshcat)
     report = dict(result.report)
-    report["scenario"] = str(resolve_scenario_path(args.scenario))
+    report["scenario"] = str(scenario_path)
     report["model"] = str(model_path)
+    written: list[tuple[str, Path]] = []
     if result.volume is not None:
         write_volume(result.volume, volume_path)
         report["volume"] = str(volume_path)
+        written.append(("volume", volume_path))
     if result.video is not None and len(result.video):
         period = float(scenario.visualization.publish_period_s)
         times = result.video.timestamps_s
         fps = 1.0 / float(times[1] - times[0]) if len(times) > 1 else 1.0 / period
         write_video(result.video.frames, video_path, fps)
         report["video"] = str(video_path)
-    write_html_replay("scan", meshcat, args.html, report)
+        written.append(("B-mode video", video_path))
+    if write_html_replay("scan", meshcat, args.html, report, announce=False) is not None:
+        written.append(("HTML replay", Path(args.html)))
+    summary = format_scan_summary(report)
+    log = [f"scenario {scenario_path}", f"model {model_path}",
+           f"phantom {phantom.name} at x {scenario.phantom.x_mm:g} mm, y {scenario.phantom.y_mm:g} mm, "
+           f"yaw {scenario.phantom.yaw_deg:g} deg", "phases:", *phase_log_lines(result.phase_log), summary]
+    atomic_write_bytes(log_path, ("\n".join(log) + "\n").encode())
+    report["log"] = str(log_path)
+    written.append(("log", log_path))
     write_json_report(report_path, report)
-    print(format_scan_summary(report))
-    print(f"scan: wrote {report_path}", file=sys.stderr)
+    written.insert(0, ("report", report_path))
+    print(summary)
+    for what, path in written:
+        print(f"scan: wrote {path} ({what})", file=sys.stderr)
     if report["status"] != "done":
         print(f"sonographer: scan failed: {report['failure']}", file=sys.stderr)
         return 1

@@ -71,7 +71,6 @@ def register(subparsers) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace a finished checkpoint at --out")
     p.add_argument("--report", default=None, help="write the JSON report here")
     p.set_defaults(func=run_train)
-    _args.one_line_errors(p)
 
 
 def clean_by_phantom(demos, significance: float):

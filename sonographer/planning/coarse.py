@@ -36,6 +36,8 @@ from sonographer.tracked.volume import ProjectionMask, Volume
 
 PoseRewardFn = Callable[[np.ndarray], np.ndarray]
 """Maps probe poses ``X_RefI`` (B, 4, 4) to rewards (B,)."""
+ProgressFn = Callable[[int, int], None]
+"""A progress callback: ``(batches scored so far, batches in all)``."""
 
 
 @dataclass
@@ -464,7 +466,7 @@ class VolumeSliceReward:
 
 
 def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerConfig,
-                progress: bool = False, tilt_prior: TiltPrior | None = None) -> CoarseResult:
+                progress: bool | ProgressFn = False, tilt_prior: TiltPrior | None = None) -> CoarseResult:
     """Scores every valid cell of ``grid`` with ``reward_fn`` in batches, smooths, returns the best pose.
 
     Args:
@@ -472,7 +474,8 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
         reward_fn: poses ``X_RefI`` (B, 4, 4) -> rewards (B,); a :class:`VolumeSliceReward` for the real
             planner, any closed form of the pose for tests.
         config: the planner configuration (batch size, window, wrap).
-        progress: show a tqdm bar on stderr.
+        progress: True shows a tqdm bar on stderr; a callable is called as ``progress(done, total)``
+            (batches scored, batches in all) before the first batch and after every batch.
         tilt_prior: rank cells (the best pose and the tilt-band candidates) by the smoothed reward minus
             this prior's penalty of their R_x (``CoarseResult.smoothed`` stays the smoothed reward).
     """
@@ -483,16 +486,21 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
     # Every cell of one (x, y, rz) shares its validity across rx; score in grid order.
     rewards = np.full(grid.shape, np.nan)
     batches = range(0, len(idx), config.batch_size)
-    if progress:
+    report = progress if callable(progress) else None
+    if progress is True:
         from tqdm import tqdm
         batches = tqdm(batches, desc="coarse plan", unit="batch", leave=False)
     t_grid = time.perf_counter() - t_start
-    for start in batches:
+    if report is not None:
+        report(0, len(batches))
+    for done, start in enumerate(batches, start=1):
         chunk = idx[start:start + config.batch_size]
         values = np.asarray(reward_fn(grid.poses(chunk)), dtype=float).reshape(-1)
         if not np.all(np.isfinite(values)):
             raise SonographerError("the reward model returned a non-finite reward")
         rewards[tuple(chunk.T)] = values
+        if report is not None:
+            report(done, len(batches))
     t_eval = time.perf_counter()
     wrap_rz = _rz_wraps(grid, config)
     smoothed = smooth_reward_field(rewards, grid.valid, tuple(config.window), wrap_rz)
@@ -514,7 +522,7 @@ def plan_coarse(grid: PoseGrid, reward_fn: PoseRewardFn, config: CoarsePlannerCo
 
 def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray], geometry: ImageGeometry,
                        config: CoarsePlannerConfig | None = None, surface_z_m: float | None = None,
-                       progress: bool = False, slicer=None, input_size: tuple[int, int] | None = None,
+                       progress: bool | ProgressFn = False, slicer=None, input_size: tuple[int, int] | None = None,
                        tilt_prior: TiltPrior | None = None) -> CoarseResult:
     """The whole coarse planner on a volume: grid over ``M_v``, slice, score, smooth, best pose.
 
@@ -528,6 +536,7 @@ def coarse_plan_volume(volume: Volume, score: Callable[[np.ndarray], np.ndarray]
         input_size: the network's own input size (:func:`model_input_size`); with
             ``config.slice_oversample`` it sets a coarser slicing grid (:func:`virtual_slice_shape`).
         tilt_prior: ranks the cells with the experts' tilt prior (:func:`plan_coarse`).
+        progress: a tqdm bar (True) or a ``(done, total)`` batch callback (:func:`plan_coarse`).
     """
     config = config or CoarsePlannerConfig()
     if surface_z_m is None:

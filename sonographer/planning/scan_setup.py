@@ -1,0 +1,84 @@
+"""A scenario made ready for one scan: the phantom and its placement on the table, the imaging preset of
+its anatomy, and the live image size of the reward model.
+
+``sonographer scan`` and the experiment trials (:mod:`sonographer.planning.scan_trial`) both go through
+:func:`place_phantom` and :func:`match_live_image_size`, so that a phantom is placed one way only.
+Units: the placement is given at the edge in mm and degrees (the scenario's ``phantom`` section).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+from sonographer.errors import ConfigError
+from sonographer.scenario import Scenario
+
+TABLE_X_RANGE_MM = (-300.0, 1000.0)
+"""x of the table top in W, mm (sdf/table.sdf: 1.3 m long, centred 0.35 m in front of the robot)."""
+TABLE_Y_RANGE_MM = (-600.0, 600.0)
+"""y of the table top in W, mm (1.2 m wide, centred on the robot)."""
+YAW_RANGE_DEG = (-180.0, 180.0)
+"""Phantom yaw about the table normal z_W, degrees."""
+
+
+def check_placement(yaw_deg: float | None = None, x_mm: float | None = None, y_mm: float | None = None,
+                    flags: tuple[str, str, str] = ("yaw_deg", "x_mm", "y_mm")) -> None:
+    """Raises :class:`ConfigError` (one line naming ``flags``) for a non-finite placement or one off the
+    table: yaw in [-180, 180] deg, x in [-300, 1000] mm, y in [-600, 600] mm (None: not given)."""
+    for value, flag, (lo, hi), unit in ((yaw_deg, flags[0], YAW_RANGE_DEG, "deg"),
+                                        (x_mm, flags[1], TABLE_X_RANGE_MM, "mm"),
+                                        (y_mm, flags[2], TABLE_Y_RANGE_MM, "mm")):
+        if value is None:
+            continue
+        if not math.isfinite(value):
+            raise ConfigError(f"{flag} {value} must be a finite number")
+        if not lo <= value <= hi:
+            raise ConfigError(f"{flag} {value:g} must be in [{lo:g}, {hi:g}] {unit}"
+                              + ("" if unit == "deg" else " (on the table top)"))
+
+
+def place_phantom(scenario: Scenario, name: str | None = None, yaw_deg: float | None = None,
+                  x_mm: float | None = None, y_mm: float | None = None) -> Scenario:
+    """``scenario`` with the phantom ``name`` placed at (``x_mm``, ``y_mm``) on the table and turned by
+    ``yaw_deg`` about the table normal (None keeps the scenario's value).
+
+    A new phantom (``name`` given) is imaged with its anatomy's preset ("vascular" for vessels, "exvivo"
+    for the wax organs), as the experiments image it.  The rest of the scenario is kept.
+
+    Raises:
+        SonographerError: an unknown phantom name, a non-finite or off-table placement.
+    """
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.imaging.presets import default_preset_name
+
+    check_placement(yaw_deg, x_mm, y_mm)
+    placement = scenario.phantom
+    changes = {k: v for k, v in (("name", name), ("yaw_deg", yaw_deg), ("x_mm", x_mm), ("y_mm", y_mm))
+               if v is not None}
+    out = dataclasses.replace(scenario, phantom=dataclasses.replace(placement, **changes))
+    if name is not None:
+        kind = get_phantom(name).kind
+        out = dataclasses.replace(out, imaging=dataclasses.replace(out.imaging, preset=default_preset_name(kind)))
+    return out
+
+
+def explicit_imaging_size(scenario_path: str | Path) -> bool:
+    """True when the scenario file itself sets ``imaging.rows`` or ``imaging.cols``."""
+    import yaml
+
+    try:
+        raw = yaml.safe_load(Path(scenario_path).read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        return False
+    imaging = raw.get("imaging") if isinstance(raw, dict) else None
+    return isinstance(imaging, dict) and ("rows" in imaging or "cols" in imaging)
+
+
+def match_live_image_size(scenario: Scenario, scorer, scenario_path: str | Path) -> None:
+    """Sets ``scenario.imaging.rows/cols`` (in place) to the reward model's image size, unless the
+    scenario file sets them (then a mismatch is the user's to fix and the acquisition diagram refuses
+    it with a clear error)."""
+    if not explicit_imaging_size(scenario_path):
+        scenario.imaging.rows, scenario.imaging.cols = (int(v) for v in scorer.image_shape)
