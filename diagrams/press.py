@@ -19,6 +19,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from sonographer.errors import SonographerError
 from sonographer.geometry import probe_pose_from_vector
 from sonographer.scenario import Scenario
+from sonographer.systems.hybrid_controller import MONITOR_NAMES
 from sonographer.systems.probe_command import PHASES, ProbeCommandPlan, ProbeCommandSource, make_press_plan
 
 from .station import MakeAcquisitionStation, SetStationInitialConfiguration, SolveProbeIK
@@ -51,12 +52,17 @@ class PressOptions:
     y_mm: float = 0.0
 
 
-def validate_press_options(o: PressOptions, phantom_box_m: np.ndarray) -> None:
-    """Raises SonographerError naming the bad option."""
+def validate_press_options(o: PressOptions, phantom_box_m: np.ndarray, max_speed_mm_s: float = 50.0) -> None:
+    """Raises SonographerError naming the bad option.
+
+    ``max_speed_mm_s``: the controller's Cartesian speed limit (``controller.max_speed_mm_s``), the
+    fastest allowed slide.  A force above the contact-force limit is accepted: the controller clamps the
+    setpoint to 1 N above the limit and the latch trips (docs/station.md, "Safety envelope")."""
     checks = [("force", o.force_N, o.force_N >= 0, "must be >= 0 N"),
               ("duration", o.duration_s, 0 < o.duration_s <= 600, "must be in (0, 600] s"),
               ("slide-mm", o.slide_mm, o.slide_mm >= 0, "must be >= 0 mm"),
-              ("slide-speed", o.slide_speed_mm_s, 0 < o.slide_speed_mm_s <= 100, "must be in (0, 100] mm/s"),
+              ("slide-speed", o.slide_speed_mm_s, 0 < o.slide_speed_mm_s <= max_speed_mm_s,
+               f"must be in (0, {max_speed_mm_s:g}] mm/s (controller.max_speed_mm_s)"),
               ("depth-mm", o.depth_mm, 0 <= o.depth_mm <= 50, "must be in [0, 50] mm"),
               ("hover-mm", o.hover_mm, 5 <= o.hover_mm <= 300, "must be in [5, 300] mm"),
               ("probe-yaw-deg", o.probe_yaw_deg, True, "must be finite"),
@@ -135,7 +141,7 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
     from sonographer.imaging.phantoms import get_phantom
 
     phantom = get_phantom(scenario.phantom.name)
-    validate_press_options(options, phantom.box_size_m)
+    validate_press_options(options, phantom.box_size_m, scenario.controller.max_speed_mm_s)
     builder = DiagramBuilder()
     station, handles = MakeAcquisitionStation(scenario, meshcat, return_handles=True)
     builder.AddNamedSystem("station", station)
@@ -215,6 +221,8 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
                          f_des=data(log_fdes)[0], stopped=data(log_stop)[0], phase=data(log_phase)[0],
                          q=state[:7].T, plan=plan)
     result.report = press_metrics(result, options, scenario, sim_time_s=end, wall_time_s=wall)
+    monitor = station.GetOutputPort("safety_monitor").Eval(station.GetMyContextFromRoot(context))
+    result.report["safety_monitor_periods"] = {name: int(count) for name, count in zip(MONITOR_NAMES, monitor)}
     # CPU time of this process: on a shared, loaded machine a fairer speed figure than wall time
     result.report["cpu_time_s"] = cpu
     result.report["cpu_real_time_factor"] = end / cpu if cpu > 0 else None
@@ -239,7 +247,9 @@ def press_metrics(r: PressResult, o: PressOptions, scenario: Scenario, sim_time_
     orthogonal to z_I and, while sliding, to the slide direction, over the settled window and the slide);
     ``tracking_error_mm`` (largest in-plane error incl. along the slide); ``tilt_error_deg`` (largest
     angle between measured and desired z_I over the same windows); slide force range; safety fields;
-    ``sim_time_s``, ``wall_time_s``, ``real_time_factor``.
+    ``sim_time_s``, ``wall_time_s``, ``real_time_factor``.  :func:`RunPress` adds ``cpu_time_s``,
+    ``cpu_real_time_factor`` and ``safety_monitor_periods`` (how many control periods each limiter of
+    the safety monitor acted).
     """
     t, F = r.t, r.force
     f_des = o.force_N

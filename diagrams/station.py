@@ -15,6 +15,7 @@
     - iiwa_state              # (14,) [q; v]
     - safety_stopped          # (1,) 0/1, latched
     - controller_status       # (5,) see systems/hybrid_controller.py
+    - safety_monitor          # (4,) periods each safety limiter acted (systems/hybrid_controller.py)
     - bmode_image             # only when scenario.imaging.enabled
     - X_WImage                # only when scenario.imaging.enabled
 
@@ -39,7 +40,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from sonographer.errors import SonographerError
 from sonographer.geometry import TABLE_TOP_Z, rot_z
-from sonographer.scenario import Scenario
+from sonographer.safety import SlowZone
+from sonographer.scenario import Scenario, validate_scenario
 from sonographer.sdf.models import add_package, phantom_sdf
 from sonographer.systems.hybrid_controller import HybridForceImpedanceController
 from sonographer.systems.probe_sensor import ProbeSensor
@@ -49,6 +51,9 @@ PROBE_URL = "package://sonographer/probe.sdf"
 TABLE_URL = "package://sonographer/table.sdf"
 PROBE_FRAME = "probe_imaging"
 NUM_JOINTS = 7
+# The probe face (sdf/probe.sdf: head 37.5 x 10 mm) in the imaging frame I: centre and corners, m.
+PROBE_FACE_POINTS_I = np.array([[0.0, 0.0, 0.0]] + [[sx * 0.01875, sy * 0.005, 0.0]
+                                                    for sx in (-1, 1) for sy in (-1, 1)])
 
 # A comfortable elbow-up posture with the flange pointing down in front of the robot (IK seed).
 Q_SEED = np.radians([0.0, 35.0, 0.0, -95.0, 0.0, 50.0, 0.0])
@@ -105,9 +110,15 @@ def MakeAcquisitionStation(scenario: Scenario, meshcat=None, *, return_handles: 
         return_handles: also return a :class:`StationHandles`.
     Returns:
         The Diagram, or ``(diagram, handles)``.
+
+    Raises:
+        ConfigError: a scenario value outside its allowed range (:func:`~sonographer.scenario.
+            validate_scenario`; also for scenarios built in code, so the safety envelope holds for
+            every station).
     """
     from sonographer.imaging.phantoms import get_phantom
 
+    validate_scenario(scenario)
     phantom = get_phantom(scenario.phantom.name)
     builder = DiagramBuilder()
     config = MultibodyPlantConfig(time_step=scenario.plant.time_step,
@@ -126,8 +137,10 @@ def MakeAcquisitionStation(scenario: Scenario, meshcat=None, *, return_handles: 
     plant.Finalize()
 
     control_plant = MakeControlPlant(scenario)
+    zone = SlowZone(X_PhW=np.linalg.inv(X_WPh), half_extents_m=0.5 * np.asarray(phantom.box_size_m, float),
+                    points_I=PROBE_FACE_POINTS_I, speed_m_s=scenario.controller.approach_speed_mm_s * 1e-3)
     controller = builder.AddNamedSystem("controller", HybridForceImpedanceController(
-        control_plant, PROBE_FRAME, scenario.controller, period_s=scenario.plant.time_step))
+        control_plant, PROBE_FRAME, scenario.controller, period_s=scenario.plant.time_step, slow_zone=zone))
     probe_body = plant.GetBodyByName("probe_holder", probe)
     sensor = builder.AddNamedSystem("probe_sensor", ProbeSensor(plant, probe_body, control_plant, PROBE_FRAME))
 
@@ -145,6 +158,7 @@ def MakeAcquisitionStation(scenario: Scenario, meshcat=None, *, return_handles: 
     builder.ExportOutput(plant.get_state_output_port(iiwa), "iiwa_state")
     builder.ExportOutput(controller.GetOutputPort("safety_stopped"), "safety_stopped")
     builder.ExportOutput(controller.GetOutputPort("controller_status"), "controller_status")
+    builder.ExportOutput(controller.GetOutputPort("safety_monitor"), "safety_monitor")
 
     if scenario.imaging.enabled:
         _add_imaging(builder, scenario, phantom, X_WPh, sensor, meshcat)

@@ -94,6 +94,14 @@ class ControllerConfig:
         joint_limit_stiffness: repulsion stiffness, N m/rad.
         inertia_refresh_steps: M^-1, Lambda and the damping are recomputed every this many controller
             periods (1: every period) and held in between.
+        max_speed_mm_s: Cartesian speed limit of the probe: the reference pose the controller tracks
+            moves toward the commanded pose at most this fast, and a measured probe speed above 2 x
+            this is braked, mm/s.
+        max_angular_speed_deg_s: the reference's turning-speed limit, deg/s.
+        contact_speed_limit_mm_s: while in contact, the largest speed of the probe into the tissue
+            (along the pushing direction); it falls to 1 mm/s as the force nears the limit, mm/s.
+
+    The allowed range of every field is in :data:`RANGES` (docs/station.md, "Safety envelope").
     """
 
     translational_stiffness: float = 1000.0
@@ -110,6 +118,9 @@ class ControllerConfig:
     joint_limit_margin_deg: float = 5.0
     joint_limit_stiffness: float = 100.0
     inertia_refresh_steps: int = 5
+    max_speed_mm_s: float = 50.0
+    max_angular_speed_deg_s: float = 45.0
+    contact_speed_limit_mm_s: float = 10.0
 
 
 @dataclass
@@ -183,8 +194,140 @@ class Scenario:
     fine_search: FineSearchConfig = field(default_factory=FineSearchConfig)
 
 
-_SOLVERS = ("sap", "lagged", "similar", "tamsi")
-_CONTACT_MODELS = ("hydroelastic_with_fallback", "hydroelastic", "point")
+_SOLVERS = ("sap",)
+"""Discrete solvers the envelope is verified with: SAP damps the phantom with its ``relaxation_time``; the
+others ("lagged", "similar", "tamsi") ignore it and would need their own contact-damping figures."""
+_CONTACT_MODELS = ("hydroelastic_with_fallback", "hydroelastic")
+"""Contact models with the compliant hydroelastic phantom ("point" contact uses Drake's stiff default point
+stiffness, whose first impact exceeded 25 N)."""
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "plant.discrete_contact_approximation": _SOLVERS,
+    "plant.contact_model": _CONTACT_MODELS,
+    "scan.interpolation": ("linear", "nearest"),
+    "scan.compounding": ("mean", "maximum", "latest"),
+}
+
+
+@dataclass(frozen=True)
+class Range:
+    """The allowed values of one numeric scenario field.
+
+    Attributes:
+        low, high: bounds, in the field's own unit.
+        unit: the unit, for messages and the documentation table.
+        low_open, high_open: exclude the bound.
+        why: what the range protects (documentation and messages).
+        also: one more allowed value outside [low, high] (e.g. 0 = "keep the default"), or None.
+    """
+
+    low: float
+    high: float
+    unit: str = ""
+    low_open: bool = False
+    high_open: bool = False
+    why: str = ""
+    also: float | None = None
+
+    def contains(self, value: float) -> bool:
+        """True when ``value`` (finite) lies in the range."""
+        if self.also is not None and value == self.also:
+            return True
+        above = value > self.low if self.low_open else value >= self.low
+        below = value < self.high if self.high_open else value <= self.high
+        return above and below
+
+    def text(self) -> str:
+        """The range as ``[low, high] unit`` (``(`` / ``)`` for open bounds, ``or 0`` for the extra value)."""
+        body = (f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}{')' if self.high_open else ']'}"
+                f"{' ' + self.unit if self.unit else ''}")
+        return body + (f" or {self.also:g}" if self.also is not None else "")
+
+
+def _r(low: float, high: float, unit: str = "", why: str = "", *, lo: bool = False, hi: bool = False,
+       also: float | None = None) -> Range:
+    return Range(low, high, unit, lo, hi, why, also)
+
+
+RANGES: dict[str, Range] = {
+    "random_seed": _r(0, 2**32 - 1),
+    "plant.time_step": _r(1e-4, 2e-3, "s", "the envelope is verified at 2 ms; a longer step delays the latch"),
+    "phantom.x_mm": _r(-2000, 2000, "mm"),
+    "phantom.y_mm": _r(-2000, 2000, "mm"),
+    "phantom.yaw_deg": _r(-360, 360, "deg"),
+    "phantom.hydroelastic_modulus_pa": _r(1e5, 2.5e6, "Pa", "softer lets the probe reach the rigid table; "
+                                          "stiffer than wax makes the contact force rate too high", also=0.0),
+    "probe_mount.yaw_deg": _r(-360, 360, "deg"),
+    "controller.translational_stiffness": _r(10, 3000, "N/m", "stable at the 2 ms step with the arm's "
+                                             "smallest operational-space mass"),
+    "controller.rotational_stiffness": _r(1, 50, "N m/rad"),
+    "controller.damping_ratio": _r(0.5, 2.0),
+    "controller.force_integral_gain": _r(0, 20, "1/s"),
+    "controller.force_rate_limit_n_per_s": _r(0, 30, "N/s", lo=True),
+    "controller.approach_speed_mm_s": _r(0.5, 10, "mm/s", "contact impact of the guarded approach"),
+    "controller.contact_threshold_n": _r(0.1, 2.0, "N"),
+    "controller.safety_force_limit_n": _r(3, 25, "N", "the latch's limit can be lowered, never raised "
+                                          "above 25 N"),
+    "controller.hold_damping_per_s": _r(10, 30, "1/s", "the arm must stop, and the tissue must push the "
+                                        "probe out within 0.5 s"),
+    "controller.nullspace_stiffness": _r(0, 50, "N m/rad"),
+    "controller.nullspace_damping": _r(0, 10, "N m s/rad"),
+    "controller.joint_limit_margin_deg": _r(1, 6, "deg", "IK targets stay 6 deg inside the limits"),
+    "controller.joint_limit_stiffness": _r(0, 500, "N m/rad"),
+    "controller.inertia_refresh_steps": _r(1, 20, "periods"),
+    "controller.max_speed_mm_s": _r(1, 50, "mm/s", "contact impact at the governor's speed"),
+    "controller.max_angular_speed_deg_s": _r(1, 45, "deg/s", "the face's ends move at most 15 mm/s"),
+    "controller.contact_speed_limit_mm_s": _r(1, 10, "mm/s", "the contact force's damping part grows with "
+                                              "the speed: 20 mm/s into the stiffest phantom gave 35 N"),
+    "imaging.rows": _r(8, 1024, "px"),
+    "imaging.cols": _r(8, 1024, "px"),
+    "imaging.period_s": _r(0.005, 1.0, "s"),
+    "imaging.gain_db": _r(0, 120, "dB", "0 keeps the preset's gain"),
+    "imaging.seed": _r(0, 2**32 - 1),
+    "imaging.contact_tolerance_mm": _r(0, 20, "mm", lo=True),
+    "visualization.publish_period_s": _r(0.001, 1.0, "s"),
+    "visualization.force_arrow_scale_m_per_n": _r(0, 1.0, "m/N", lo=True),
+    "scan.margin_mm": _r(0, 100, "mm"),
+    "scan.overlap_mm": _r(0, 30, "mm"),
+    "scan.speed_mm_s": _r(0, 50, "mm/s", "at most controller.max_speed_mm_s", lo=True),
+    "scan.contact_force_n": _r(0, 25, "N", "below controller.safety_force_limit_n", lo=True, hi=True),
+    "scan.hover_mm": _r(3, 100, "mm"),
+    "scan.spacing_mm": _r(0.1, 5, "mm"),
+    "planner.xy_step_mm": _r(0.5, 50, "mm"),
+    "planner.rz_min_deg": _r(-360, 360, "deg"),
+    "planner.rz_max_deg": _r(-360, 360, "deg"),
+    "planner.rz_step_deg": _r(0.5, 90, "deg"),
+    "planner.rx_min_deg": _r(-60, 60, "deg"),
+    "planner.rx_max_deg": _r(-60, 60, "deg"),
+    "planner.rx_step_deg": _r(0.5, 60, "deg"),
+    "planner.batch_size": _r(1, 65536),
+    "planner.margin_mm": _r(0, 100, "mm"),
+    "planner.slice_oversample": _r(0, 8),
+    "planner.candidates": _r(1, 64),
+    "planner.candidate_rx_band_deg": _r(0, 120, "deg", lo=True),
+    "planner.tilt_prior_weight": _r(0, 10),
+    "fine_search.range_mm": _r(0, 30, "mm", lo=True),
+    "fine_search.range_deg": _r(0, 45, "deg", lo=True),
+    "fine_search.step_mm": _r(0, 20, "mm", lo=True),
+    "fine_search.step_deg": _r(0, 30, "deg", lo=True),
+    "fine_search.min_step_mm": _r(0, 20, "mm", lo=True),
+    "fine_search.min_step_deg": _r(0, 30, "deg", lo=True),
+    "fine_search.cycles": _r(1, 20),
+    "fine_search.golden_tol_mm": _r(0, 10, "mm", lo=True),
+    "fine_search.max_moves": _r(0, 100000),
+    "fine_search.move_speed_mm_s": _r(0, 50, "mm/s", "at most controller.max_speed_mm_s", lo=True),
+    "fine_search.turn_speed_deg_s": _r(0, 45, "deg/s", "at most controller.max_angular_speed_deg_s", lo=True),
+    "fine_search.settle_s": _r(0, 10, "s"),
+    "fine_search.correct_tol_mm": _r(0, 10, "mm", lo=True),
+    "fine_search.max_corrections": _r(0, 20),
+    "fine_search.coarse_prior_weight": _r(0, 100),
+    "fine_search.turn_margin": _r(0, 10),
+    "fine_search.candidate_tilt_sigmas": _r(0, 10),
+}
+"""Allowed range of every numeric scenario field, keyed ``section.field`` (docs/station.md has the table).
+:func:`validate_scenario` refuses a value outside its range, a non-finite one, or one of the wrong type."""
+
+PLANNER_MAX_ANGLES = 20000
+"""The coarse planner's grid may hold at most this many (R_z, R_x) cells (its memory grows with it)."""
 
 
 def builtin_scenarios() -> list[str]:
@@ -222,6 +365,34 @@ def _check_keys(data: Any, schema: type, where: str, path: Path) -> None:
         sub = _SECTION_TYPES.get(fields[key].name) if not where else None
         if sub is not None:
             _check_keys(value if value is not None else {}, sub, name, path)
+        else:
+            _check_raw_type(name, fields[key].type, value, path)
+
+
+def _check_raw_type(name: str, annotation: Any, value: Any, path: Path) -> None:
+    """Raises ConfigError naming the key when a scalar field's YAML value has the wrong type (Drake's typed
+    loader would report it without the key).  PyYAML reads ``1e6`` (no dot) as a string; it is a number."""
+    kind = annotation if isinstance(annotation, type) else {"int": int, "float": float, "bool": bool,
+                                                            "str": str}.get(str(annotation))
+    if kind is float:
+        if isinstance(value, str):
+            try:
+                float(value)
+                return
+            except ValueError:
+                pass
+        ok = _is_number(value)
+    elif kind is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif kind is bool:
+        ok = isinstance(value, bool)
+    elif kind is str:
+        ok = isinstance(value, str)
+    else:
+        return
+    if not ok:
+        want = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}[kind]
+        raise ConfigError(f"{path}: {name} = {value!r} must be {want}")
 
 
 _SECTION_TYPES = {"plant": PlantConfig, "phantom": PhantomPlacement, "probe_mount": ProbeMount,
@@ -230,52 +401,47 @@ _SECTION_TYPES = {"plant": PlantConfig, "phantom": PhantomPlacement, "probe_moun
                   "fine_search": FineSearchConfig}
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _scalar_fields(scenario: Scenario):
+    """Yields ``(key, field type, value)`` for every scalar field of the scenario and its sections."""
+    hints = {"int": int, "float": float, "bool": bool, "str": str}
+    for name, section, schema in [("", scenario, Scenario)] + [
+            (key, getattr(scenario, key), cls) for key, cls in _SECTION_TYPES.items()]:
+        for f in dataclasses.fields(schema):
+            kind = f.type if isinstance(f.type, type) else hints.get(str(f.type))
+            if kind in (int, float, bool, str):
+                yield (f"{name}.{f.name}" if name else f.name), kind, getattr(section, f.name)
+
+
 def validate_scenario(scenario: Scenario, source: str = "scenario") -> Scenario:
-    """Checks value ranges; raises ConfigError naming the field.  Returns ``scenario``."""
+    """Checks the type, finiteness and range of every field (:data:`RANGES`) and the choices; raises a
+    one-line ConfigError naming the key, the value and the allowed range.  Returns ``scenario``."""
     def bad(key: str, why: str) -> ConfigError:
         return ConfigError(f"{source}: {key} {why}")
 
-    p, c, im, v = scenario.plant, scenario.controller, scenario.imaging, scenario.visualization
-    if not 1e-4 <= p.time_step <= 1e-2:
-        raise bad("plant.time_step", f"= {p.time_step} must be in [1e-4, 1e-2] s")
-    if p.discrete_contact_approximation not in _SOLVERS:
-        raise bad("plant.discrete_contact_approximation", f"= {p.discrete_contact_approximation!r} must be one of {_SOLVERS}")
-    if p.contact_model not in _CONTACT_MODELS:
-        raise bad("plant.contact_model", f"= {p.contact_model!r} must be one of {_CONTACT_MODELS}")
-    for key in ("x_mm", "y_mm", "yaw_deg", "hydroelastic_modulus_pa"):
-        if not math.isfinite(getattr(scenario.phantom, key)):
-            raise bad(f"phantom.{key}", "must be finite")
-    if scenario.phantom.hydroelastic_modulus_pa < 0:
-        raise bad("phantom.hydroelastic_modulus_pa", "must be >= 0 (0 keeps the material's modulus)")
-    positive = ("translational_stiffness", "rotational_stiffness", "damping_ratio", "force_rate_limit_n_per_s",
-                "approach_speed_mm_s", "contact_threshold_n", "safety_force_limit_n", "hold_damping_per_s",
-                "joint_limit_margin_deg")
-    for key in positive:
-        value = getattr(c, key)
-        if not (math.isfinite(value) and value > 0):
-            raise bad(f"controller.{key}", f"= {value} must be a positive number")
-    for key in ("force_integral_gain", "nullspace_stiffness", "nullspace_damping", "joint_limit_stiffness"):
-        value = getattr(c, key)
-        if not (math.isfinite(value) and value >= 0):
-            raise bad(f"controller.{key}", f"= {value} must be >= 0")
-    if not 1 <= c.inertia_refresh_steps <= 50:
-        raise bad("controller.inertia_refresh_steps", f"= {c.inertia_refresh_steps} must be in [1, 50]")
-    if im.rows < 8 or im.cols < 8:
-        raise bad("imaging.rows/cols", "must be at least 8 pixels")
-    if scenario.random_seed < 0 or im.seed < 0:
-        raise bad("random_seed / imaging.seed", "must be >= 0")
-    if not math.isfinite(scenario.probe_mount.yaw_deg):
-        raise bad("probe_mount.yaw_deg", "must be finite")
-    if not (math.isfinite(im.period_s) and im.period_s > 0):
-        raise bad("imaging.period_s", f"= {im.period_s} must be a positive number")
-    if not math.isfinite(im.gain_db):
-        raise bad("imaging.gain_db", "must be finite (0 keeps the preset's gain)")
-    if not (math.isfinite(im.contact_tolerance_mm) and 0 < im.contact_tolerance_mm <= 20):
-        raise bad("imaging.contact_tolerance_mm", f"= {im.contact_tolerance_mm} must be in (0, 20] mm")
-    for key in ("publish_period_s", "force_arrow_scale_m_per_n"):
-        value = getattr(v, key)
-        if not (math.isfinite(value) and value > 0):
-            raise bad(f"visualization.{key}", f"= {value} must be a positive number")
+    for key, kind, value in _scalar_fields(scenario):
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise bad(key, f"= {value!r} must be true or false")
+            continue
+        if kind is str:
+            if not isinstance(value, str):
+                raise bad(key, f"= {value!r} must be a string")
+            if key in _CHOICES and value not in _CHOICES[key]:
+                raise bad(key, f"= {value!r} must be one of {', '.join(_CHOICES[key])}")
+            continue
+        if not _is_number(value) or (kind is int and not isinstance(value, int)):
+            raise bad(key, f"= {value!r} must be {'an integer' if kind is int else 'a number'}")
+        if not math.isfinite(value):
+            raise bad(key, f"= {value} must be a finite number")
+        allowed = RANGES.get(key)
+        if allowed is not None and not allowed.contains(value):
+            note = f" ({allowed.why})" if allowed.why else ""
+            raise bad(key, f"= {value:g} is outside the allowed range {allowed.text()}{note}")
+    _check_cross_fields(scenario, bad)
     for section in (scenario.scan, scenario.planner, scenario.fine_search):
         try:
             section.validate()
@@ -284,12 +450,70 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> Scenario:
     return scenario
 
 
+def _check_cross_fields(scenario: Scenario, bad) -> None:
+    """Checks between fields and of the list/map fields (ConfigError through ``bad``)."""
+    c, scan, planner, fine = scenario.controller, scenario.scan, scenario.planner, scenario.fine_search
+    if c.contact_threshold_n >= c.safety_force_limit_n:
+        raise bad("controller.contact_threshold_n", f"= {c.contact_threshold_n:g} must be below "
+                  f"controller.safety_force_limit_n ({c.safety_force_limit_n:g} N)")
+    if scan.contact_force_n >= c.safety_force_limit_n:
+        raise bad("scan.contact_force_n", f"= {scan.contact_force_n:g} N must be below "
+                  f"controller.safety_force_limit_n ({c.safety_force_limit_n:g} N)")
+    for key, value, limit in (("scan.speed_mm_s", scan.speed_mm_s, c.max_speed_mm_s),
+                              ("fine_search.move_speed_mm_s", fine.move_speed_mm_s, c.max_speed_mm_s),
+                              ("fine_search.turn_speed_deg_s", fine.turn_speed_deg_s, c.max_angular_speed_deg_s)):
+        if value > limit:
+            raise bad(key, f"= {value:g} exceeds the controller's limit {limit:g} "
+                      f"({'controller.max_angular_speed_deg_s' if 'turn' in key else 'controller.max_speed_mm_s'})")
+    for point in scan.region_mm:
+        if not all(_is_number(v) and math.isfinite(v) and abs(v) <= 1000 for v in point):
+            raise bad("scan.region_mm", f"= {scan.region_mm} must hold finite [x, y] points within +-1000 mm")
+    if not all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= 31 for w in planner.window):
+        raise bad("planner.window", f"= {planner.window} must be 4 odd cell counts in [1, 31]")
+    if planner.rz_step_deg > 0 and planner.rx_step_deg > 0:
+        cells = (math.ceil((planner.rz_max_deg - planner.rz_min_deg) / planner.rz_step_deg)
+                 * (math.floor((planner.rx_max_deg - planner.rx_min_deg) / planner.rx_step_deg) + 1))
+        if cells > PLANNER_MAX_ANGLES:
+            raise bad("planner.rz_*/rx_*", f"make {cells} (R_z, R_x) cells, more than {PLANNER_MAX_ANGLES}; "
+                      "use larger steps or smaller ranges")
+    for kind, margin in fine.turn_margin_by_kind.items():
+        if not (_is_number(margin) and math.isfinite(margin) and 0 <= margin <= 10):
+            raise bad(f"fine_search.turn_margin_by_kind.{kind}", f"= {margin!r} is outside the allowed range [0, 10]")
+    if fine.min_step_mm > fine.step_mm or fine.min_step_deg > fine.step_deg:
+        raise bad("fine_search.min_step_mm/min_step_deg", "must not exceed step_mm/step_deg")
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader refusing a key given twice in one mapping (plain YAML keeps the last silently)."""
+
+
+def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    loader.flatten_mapping(node)
+    seen: dict = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise _DuplicateKey(key, seen[key], key_node.start_mark.line + 1)
+        seen[key] = key_node.start_mark.line + 1
+    return loader.construct_mapping(node, deep=deep)
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key: Any, first_line: int, second_line: int):
+        super().__init__(key)
+        self.key, self.first_line, self.second_line = key, first_line, second_line
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
+
+
 def load_scenario(path: str | Path | None = None) -> Scenario:
     """Loads a scenario YAML (a path or a built-in name; None: ``default``) into a :class:`Scenario`.
 
     Raises:
-        ConfigError: the file is missing, is not valid YAML, has an unknown key, a value of the wrong
-            type or out of range.  The one-line message names the file and the key.
+        ConfigError: the file is missing, empty, not a mapping, not valid YAML, has a key twice, an
+            unknown key, a value of the wrong type, not finite or out of range (:data:`RANGES`).  The
+            one-line message names the file and the key.
     """
     from pydrake.common.yaml import yaml_load_typed
 
@@ -299,15 +523,25 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     except (OSError, UnicodeDecodeError) as error:
         raise ConfigError(f"cannot read scenario {file}: {error}") from None
     try:
-        raw = yaml.safe_load(text)
+        raw = yaml.load(text, Loader=_UniqueKeyLoader)
+    except _DuplicateKey as error:
+        raise ConfigError(f"scenario {file} gives the key {error.key!r} twice (lines {error.first_line} and "
+                          f"{error.second_line}); YAML would silently keep the last: remove one") from None
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(error, "problem", None) or "invalid YAML"
         raise ConfigError(f"scenario {file} is malformed YAML{where}: {problem}") from None
     if raw is None:
-        raw = {}
+        raise ConfigError(f"scenario {file} is empty: give at least one section ({', '.join(_SECTION_TYPES)}) "
+                          "or use the built-in 'default'")
+    if not isinstance(raw, dict):
+        raise ConfigError(f"scenario {file} must be a mapping of sections ({', '.join(_SECTION_TYPES)}), "
+                          f"got a {type(raw).__name__}")
     _check_keys(raw, Scenario, "", file)
+    for key, value in raw.items():
+        if key in _SECTION_TYPES and value is None:
+            raise ConfigError(f"scenario {file}: section {key!r} is empty; give its keys or leave it out")
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
     except (RuntimeError, ValueError, TypeError, AssertionError) as error:

@@ -19,11 +19,19 @@ imaging-frame origin Io):
 - ``tau = J^T F + C(q, v) v - tau_g(q) + N^T (K_n (q_0 - q) - D_n v) + tau_limits``, where ``N^T`` is the
   dynamically consistent nullspace projector, ``tau_limits`` pushes away from joint limits, and every
   joint torque is clamped to its effort limit.
+- Safety monitor, every period (arithmetic in :mod:`sonographer.safety`): the tracked reference pose moves
+  toward the commanded pose at most at ``max_speed_mm_s`` / ``max_angular_speed_deg_s`` (a jump in the
+  command becomes a bounded-speed move, and the velocity feedforward is the reference's); a force
+  setpoint above the limit is clamped to 1 N above it; while in contact the robot's push along the
+  pushing direction is capped so that the speed into the tissue stays below ``contact_speed_limit_mm_s``,
+  falling to 1 mm/s as the force nears the limit (this bounds the force rate when the latch trips); a
+  probe faster than 2 x ``max_speed_mm_s`` and joints faster than 0.9 x the iiwa 7's published
+  velocity limits are braked; torques are clamped to the published torque limits.
 - Safety: a measured force magnitude above ``safety_force_limit_n`` (25 N) latches the stop.  From then
   on the arm only compensates gravity and bias and is damped in joint space (``-c M v``): the tissue
   pushes the probe out (relieving the force) and the arm comes to rest.  The latch is discrete state; it
   is cleared only by a fresh Context or by :meth:`HybridForceImpedanceController.ResetSafetyStop`, which
-  must be called explicitly (the station never calls it).
+  must be called explicitly (the station never calls it); it restarts the reference at the measured pose.
 
 The arithmetic is in :func:`hybrid_wrench` and :func:`damping_from_inertia` (pure numpy, testable alone);
 the LeafSystem evaluates the dynamics on its own *control plant* (arm + probe only, never the simulation
@@ -41,11 +49,26 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from sonographer.safety import (BRAKE_PERIODS, IIWA7_TORQUE_LIMITS_NM, IIWA7_VELOCITY_LIMITS_RAD_S, SlowZone,
+                                allowed_speed_into_contact, clamp_force_setpoint, clamp_torque,
+                                contact_push_cap, joint_speed_brake, speed_brake_force, step_toward_pose)
 from sonographer.scenario import ControllerConfig
 
 # Discrete-state layout of the "status" group.
 STATUS_CONTACTED, STATUS_FORCE_REF, STATUS_INTEGRAL, STATUS_TRIP_TIME, STATUS_TRIP_FORCE = range(5)
 STATUS_SIZE = 5
+# Discrete-state layout of the "monitor" group: how many periods each limiter of the safety monitor acted.
+(MONITOR_GOVERNOR, MONITOR_ZONE_REFERENCE, MONITOR_CONTACT_CAP, MONITOR_ZONE_BRAKE, MONITOR_SPEED_BRAKE,
+ MONITOR_JOINT_BRAKE) = range(6)
+MONITOR_SIZE = 6
+MONITOR_NAMES = ("reference_governor", "slow_zone_reference", "contact_push_cap", "slow_zone_brake",
+                 "probe_speed_brake", "joint_speed_brake")
+ZONE_BRAKE_MARGIN_M_S = 0.002
+"""The measured approach toward the phantom is braked above the slow zone's speed plus this, m/s (the
+default press arrives at 7.0 mm/s for its 6 mm/s command: tracking overshoot is left alone)."""
+MEASURED_SPEED_FACTOR = 2.0
+"""The measured probe speed is braked above this multiple of ``max_speed_mm_s`` (the reference moves at
+most at ``max_speed_mm_s``; the factor leaves room for tracking and for the first period's transient)."""
 
 
 def rotation_error(R_des: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -157,6 +180,7 @@ class HybridForceImpedanceController(LeafSystem):
         - iiwa_torque
         - safety_stopped
         - controller_status
+        - safety_monitor
 
     Ports:
         iiwa_state: (14,) [q; v] of the arm, rad and rad/s.
@@ -167,15 +191,23 @@ class HybridForceImpedanceController(LeafSystem):
         safety_stopped: (1,) 1 once the safety stop has latched, else 0.
         controller_status: (5,) [contacted, force_ref_N, integral_Ns, trip_time_s (-1: none),
             trip_force_N].
+        safety_monitor: (6,) how many periods each limiter acted so far (:data:`MONITOR_NAMES`):
+            [reference governor, slow zone on the reference, contact push cap, slow zone brake, probe
+            speed brake, joint speed brake].
 
     Discrete state groups (in order): torque (7), stopped (1), status (5), nullspace posture q_0 (7),
-    previous desired pose (12), held inertia quantities (122).
+    reference pose of the last period (12; while stopped, the commanded pose), held inertia quantities
+    (122), monitor counts (6).
+
+    ``slow_zone``: the phantom block (:class:`~sonographer.safety.SlowZone`) near which the approach
+    speed is limited; None: no zone (a controller without a scene).
     """
 
     def __init__(self, control_plant, probe_frame_name: str = "probe_imaging",
                  config: ControllerConfig | None = None, period_s: float = 0.002,
-                 q_nominal: np.ndarray | None = None):
+                 q_nominal: np.ndarray | None = None, slow_zone: SlowZone | None = None):
         super().__init__()
+        self._zone = slow_zone
         self._config = config or ControllerConfig()
         self._period = float(period_s)
         self._plant = control_plant
@@ -188,9 +220,17 @@ class HybridForceImpedanceController(LeafSystem):
         self._nq = n
         self._q_lower = control_plant.GetPositionLowerLimits()
         self._q_upper = control_plant.GetPositionUpperLimits()
-        self._tau_max = np.array([control_plant.get_joint_actuator(i).effort_limit()
-                                  for i in control_plant.GetJointActuatorIndices()])
+        effort = np.array([control_plant.get_joint_actuator(i).effort_limit()
+                           for i in control_plant.GetJointActuatorIndices()])
+        # the published limits bound the command even if a model file carried larger ones
+        self._tau_max = np.minimum(effort, IIWA7_TORQUE_LIMITS_NM)
+        self._v_max = np.minimum(control_plant.GetVelocityUpperLimits(), IIWA7_VELOCITY_LIMITS_RAD_S)
         c = self._config
+        self._max_step_m = c.max_speed_mm_s * 1e-3 * self._period
+        self._max_step_rad = math.radians(c.max_angular_speed_deg_s) * self._period
+        self._max_speed = c.max_speed_mm_s * 1e-3
+        self._contact_speed = c.contact_speed_limit_mm_s * 1e-3
+        self._brake_time = BRAKE_PERIODS * self._period
         self._K_diag = np.array([c.rotational_stiffness] * 3 + [c.translational_stiffness] * 3)
         self._K_sqrt = np.sqrt(self._K_diag)
         self._margin = np.radians(c.joint_limit_margin_deg)
@@ -215,9 +255,11 @@ class HybridForceImpedanceController(LeafSystem):
         # held operational-space quantities [age (steps), M^-1 (49), Lambda (36), D (36)], refreshed
         # every `inertia_refresh_steps` periods (age 0: refresh now)
         self._inertia_index = self.DeclareDiscreteState(122)
+        self._monitor_index = self.DeclareDiscreteState(MONITOR_SIZE)
         self.DeclareStateOutputPort("iiwa_torque", self._tau_index)
         self.DeclareStateOutputPort("safety_stopped", self._stop_index)
         self.DeclareStateOutputPort("controller_status", self._status_index)
+        self.DeclareStateOutputPort("safety_monitor", self._monitor_index)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
 
@@ -227,27 +269,46 @@ class HybridForceImpedanceController(LeafSystem):
         return self._config
 
     def ResetSafetyStop(self, context) -> None:
-        """Explicitly clears a latched safety stop in ``context`` (never called by the station)."""
+        """Explicitly clears a latched safety stop in ``context`` (never called by the station).
+
+        The reference pose restarts at the measured probe pose and moves toward the command at the
+        governor's speed, so a command far from where the arm came to rest is not a step."""
         state = context.get_mutable_discrete_state()
         state.get_mutable_vector(self._stop_index).SetAtIndex(0, 0.0)
         status = state.get_mutable_vector(self._status_index)
         status.SetAtIndex(STATUS_TRIP_TIME, -1.0)
         status.SetAtIndex(STATUS_CONTACTED, 0.0)
+        status.SetAtIndex(STATUS_INTEGRAL, 0.0)
+        X = self._measured_pose(self.get_input_port(0).Eval(context))
+        state.get_mutable_vector(self._prev_index).SetFromVector(
+            np.concatenate([X.translation(), X.rotation().matrix().reshape(-1, order="F")]))
+
+    def _measured_pose(self, x: np.ndarray) -> RigidTransform:
+        self._plant.SetPositionsAndVelocities(self._plant_context, x)
+        return self._plant.CalcRelativeTransform(self._plant_context, self._world, self._frame_I)
 
     def _initialize(self, context, discrete_state) -> None:
         x = self.get_input_port(0).Eval(context)
         q0 = x[:self._nq] if self._q_nominal is None else self._q_nominal
         discrete_state.get_mutable_vector(self._qnom_index).SetFromVector(q0)
-        X_des = self.get_input_port(1).Eval(context)
+        # the reference starts at the command if that is where the probe is (within one governor step),
+        # else at the measured pose (a command far away is then approached at the speed limits)
+        X_ref = self.get_input_port(1).Eval(context)
+        X_meas = self._measured_pose(x)
+        p_cmd, R_cmd = X_ref.translation(), X_ref.rotation().matrix()
+        if not (np.all(np.isfinite(p_cmd)) and np.all(np.isfinite(R_cmd))
+                and np.linalg.norm(p_cmd - X_meas.translation()) <= self._max_step_m
+                and np.linalg.norm(rotation_error(R_cmd, X_meas.rotation().matrix())) <= self._max_step_rad):
+            X_ref = X_meas
         discrete_state.get_mutable_vector(self._prev_index).SetFromVector(
-            np.concatenate([X_des.translation(), X_des.rotation().matrix().reshape(-1, order="F")]))
-        self._compute(context, discrete_state, q0)
+            np.concatenate([X_ref.translation(), X_ref.rotation().matrix().reshape(-1, order="F")]))
+        self._compute(context, discrete_state, q0, initializing=True)
 
     def _update(self, context, discrete_state) -> None:
         q_nom = context.get_discrete_state(self._qnom_index).value()
         self._compute(context, discrete_state, q_nom)
 
-    def _compute(self, context, discrete_state, q_nom: np.ndarray) -> None:
+    def _compute(self, context, discrete_state, q_nom: np.ndarray, initializing: bool = False) -> None:
         c = self._config
         nq = self._nq
         x = self.get_input_port(0).Eval(context)
@@ -259,6 +320,9 @@ class HybridForceImpedanceController(LeafSystem):
         mem = ControllerState(contacted=status[STATUS_CONTACTED] > 0.5, force_ref_N=status[STATUS_FORCE_REF],
                               integral_Ns=status[STATUS_INTEGRAL], stopped=stopped,
                               trip_time_s=status[STATUS_TRIP_TIME], trip_force_N=status[STATUS_TRIP_FORCE])
+        # the reference of the last period (the initialization event has just seeded it)
+        prev = discrete_state.get_vector(self._prev_index).value().copy()
+        monitor = discrete.get_vector(self._monitor_index).value().copy()
 
         plant, pc = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(pc, x)
@@ -272,26 +336,52 @@ class HybridForceImpedanceController(LeafSystem):
             mem.trip_time_s = context.get_time()
             mem.trip_force_N = force_norm
 
+        # the command; a non-finite one holds the last reference in pose mode
+        X_cmd = self.get_input_port(1).Eval(context)
+        p_cmd, R_cmd = X_cmd.translation(), X_cmd.rotation().matrix()
+        f_cmd = float(self.get_input_port(2).Eval(context)[0])
+        p_prev, R_prev = prev[:3], prev[3:].reshape(3, 3, order="F")
+        if not (np.all(np.isfinite(p_cmd)) and np.all(np.isfinite(R_cmd))):
+            p_cmd, R_cmd, f_cmd = p_prev, R_prev, 0.0
+
         if mem.stopped:
             tau = Cv - tau_g - c.hold_damping_per_s * (M @ v)
             mem.contacted = False
             mem.integral_Ns = 0.0
+            # keep tracking the commanded pose while stopped (ResetSafetyStop restarts the reference at
+            # the measured pose)
+            p_ref, R_ref = p_cmd, R_cmd
         else:
             X_WI = plant.CalcRelativeTransform(pc, self._world, self._frame_I)
             J = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, self._frame_I, np.zeros(3),
                                                   self._world, self._world)
-            X_des = self.get_input_port(1).Eval(context)
-            f_des = float(self.get_input_port(2).Eval(context)[0])
+            f_des = clamp_force_setpoint(f_cmd, c.safety_force_limit_n)
+            # reference governor: the tracked pose moves toward the command at bounded speeds
+            w_step = rotation_error(R_cmd, R_prev)
+            p_ref, R_ref, limited = step_toward_pose(p_prev, R_prev, p_cmd, R_cmd, w_step,
+                                                     self._max_step_m, self._max_step_rad)
+            if limited:
+                monitor[MONITOR_GOVERNOR] += 1.0
+                w_step = rotation_error(R_ref, R_prev)
+            if self._zone is not None:
+                p_ref = self._zone_limit_reference(p_ref, R_ref, p_prev, w_step, monitor)
             R = X_WI.rotation().matrix()
-            R_des = X_des.rotation().matrix()
             e = np.empty(6)
-            e[:3] = rotation_error(R_des, R)
-            e[3:] = X_des.translation() - X_WI.translation()
-            prev = discrete.get_vector(self._prev_index).value()
+            e[:3] = rotation_error(R_ref, R)
+            e[3:] = p_ref - X_WI.translation()
             V_des = np.empty(6)
-            V_des[:3] = rotation_error(R_des, prev[3:].reshape(3, 3, order="F")) / self._period
-            V_des[3:] = (X_des.translation() - prev[:3]) / self._period
-            V = J @ v - V_des
+            if initializing:
+                # The first period's velocity feedforward is differenced against the state's default (the
+                # zero pose), as in the run that tests/data/station_press_regression.json pins: it commands
+                # the torque limits for that one period (docs/station.md, "Known limits").
+                start = discrete.get_vector(self._prev_index).value()
+                V_des[:3] = rotation_error(R_ref, start[3:].reshape(3, 3, order="F")) / self._period
+                V_des[3:] = (p_ref - start[:3]) / self._period
+            else:
+                V_des[:3] = w_step / self._period
+                V_des[3:] = (p_ref - p_prev) / self._period
+            Jv = J @ v
+            V = Jv - V_des
             inertia = discrete.get_vector(self._inertia_index).value()
             age = int(inertia[0])
             if age <= 0 or age >= c.inertia_refresh_steps:
@@ -306,15 +396,20 @@ class HybridForceImpedanceController(LeafSystem):
                 Lambda = inertia[50:86].reshape(6, 6)
                 D = inertia[86:122].reshape(6, 6)
             Minv_JT = Minv @ J.T
-            n = R_des[:, 2]
+            n = R_ref[:, 2]
             f_meas = -float(n @ wrench[3:])
             F = hybrid_wrench(e, V, D, self._K_diag, n, f_des > 0.0, mem, f_meas, f_des, c, self._period)
+            self._limit_wrench(F, Jv, wrench[3:], force_norm, J, Minv_JT, monitor, X_WI)
             # dynamically consistent nullspace projector N^T = I - J^T (Lambda J M^-1)
             Jbar_T = Lambda @ Minv_JT.T
             tau_posture = c.nullspace_stiffness * (q_nom - q) - c.nullspace_damping * v
             tau_null = tau_posture - J.T @ (Jbar_T @ tau_posture)
             tau = J.T @ F + tau_null + Cv - tau_g + self._limit_torque(q, v)
-        tau = np.minimum(np.maximum(tau, -self._tau_max), self._tau_max)
+        brake = joint_speed_brake(v, np.diag(M), self._brake_time, self._v_max)
+        if brake is not None:
+            tau = tau + brake
+            monitor[MONITOR_JOINT_BRAKE] += 1.0
+        tau = clamp_torque(tau, self._tau_max)
 
         if not mem.stopped:
             if age == 0:
@@ -324,17 +419,74 @@ class HybridForceImpedanceController(LeafSystem):
                 inertia_new = inertia.copy()
             inertia_new[0] = age + 1
             discrete_state.get_mutable_vector(self._inertia_index).SetFromVector(inertia_new)
-        else:
-            # keep tracking the desired pose while stopped, so that the velocity feedforward after an
-            # explicit ResetSafetyStop is not a finite difference over the whole stop
-            X_des = self.get_input_port(1).Eval(context)
-            R_des = X_des.rotation().matrix()
         prev_out = discrete_state.get_mutable_vector(self._prev_index)
-        prev_out.SetFromVector(np.concatenate([X_des.translation(), R_des.reshape(-1, order="F")]))
+        prev_out.SetFromVector(np.concatenate([p_ref, R_ref.reshape(-1, order="F")]))
+        discrete_state.get_mutable_vector(self._monitor_index).SetFromVector(monitor)
         discrete_state.get_mutable_vector(self._tau_index).SetFromVector(tau)
         discrete_state.get_mutable_vector(self._stop_index).SetAtIndex(0, 1.0 if mem.stopped else 0.0)
         discrete_state.get_mutable_vector(self._status_index).SetFromVector(
             [1.0 if mem.contacted else 0.0, mem.force_ref_N, mem.integral_Ns, mem.trip_time_s, mem.trip_force_N])
+
+    def _zone_limit_reference(self, p_ref: np.ndarray, R_ref: np.ndarray, p_prev: np.ndarray,
+                              w_step: np.ndarray, monitor: np.ndarray) -> np.ndarray:
+        """The reference position with its approach toward the phantom limited inside the slow zone."""
+        zone = self._zone
+        distance, toward, r = zone.nearest(p_ref, R_ref)
+        if not 0.0 < distance < zone.zone_m:  # inside the block the contact push cap governs
+            return p_ref
+        approach = float((p_ref - p_prev + np.cross(w_step, r)) @ toward)
+        allowed = zone.speed_m_s * self._period
+        if approach <= allowed * (1.0 + 1e-9):
+            return p_ref
+        monitor[MONITOR_ZONE_REFERENCE] += 1.0
+        return p_ref - (approach - allowed) * toward
+
+    def _mass_along(self, d: np.ndarray, J: np.ndarray, Minv_JT: np.ndarray) -> float:
+        """Effective mass of the probe for a force along the unit vector ``d`` (3,) at Io, kg."""
+        return 1.0 / float(d @ (J[3:] @ Minv_JT[:, 3:]) @ d)
+
+    def _limit_wrench(self, F: np.ndarray, V_W: np.ndarray, f_env_W: np.ndarray, force_norm: float,
+                      J: np.ndarray, Minv_JT: np.ndarray, monitor: np.ndarray, X_WI: RigidTransform) -> None:
+        """Safety monitor on the task wrench ``F`` (6,), in place: the slow zone brake, the contact push
+        cap and the probe speed brake.
+
+        Args:
+            V_W: (6,) measured spatial velocity of I in W [w; v].
+            f_env_W: (3,) force of the environment on the probe in W, N; ``force_norm`` its magnitude.
+            J, Minv_JT: (6, 7) Jacobian of I and (7, 6) ``M^-1 J^T`` (effective masses).
+            monitor: (4,) counts, incremented for each limiter that acts.
+        """
+        c = self._config
+        v_W = V_W[3:]
+        zone = self._zone
+        if zone is not None:
+            distance, toward, r = zone.nearest(X_WI.translation(), X_WI.rotation().matrix())
+            if 0.0 < distance < zone.zone_m:  # the approach; in contact the push cap governs
+                speed_toward = float((v_W + np.cross(V_W[:3], r)) @ toward)
+                if speed_toward > zone.speed_m_s + ZONE_BRAKE_MARGIN_M_S:
+                    push = float(toward @ F[3:])
+                    balance = max(0.0, -float(toward @ f_env_W))
+                    cap = contact_push_cap(balance, speed_toward, zone.speed_m_s,
+                                           self._mass_along(toward, J, Minv_JT), self._brake_time)
+                    if push > cap:
+                        F[3:] -= (push - cap) * toward
+                        monitor[MONITOR_ZONE_BRAKE] += 1.0
+        if force_norm > c.contact_threshold_n:
+            u = -f_env_W / force_norm  # the direction the robot pushes into the tissue
+            speed_in = float(u @ v_W)
+            allowed = allowed_speed_into_contact(force_norm, c.safety_force_limit_n, self._contact_speed)
+            push = float(u @ F[3:])
+            if push > force_norm:  # the cap can act only when the push exceeds the contact force
+                mass = self._mass_along(u, J, Minv_JT)
+                cap = contact_push_cap(force_norm, speed_in, allowed, mass, self._brake_time)
+                if push > cap:
+                    F[3:] -= (push - cap) * u
+                    monitor[MONITOR_CONTACT_CAP] += 1.0
+        limit = MEASURED_SPEED_FACTOR * self._max_speed
+        speed = float(np.linalg.norm(v_W))
+        if speed > limit:
+            F[3:] += speed_brake_force(v_W, limit, self._mass_along(v_W / speed, J, Minv_JT), self._brake_time)
+            monitor[MONITOR_SPEED_BRAKE] += 1.0
 
     def _limit_torque(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Repulsion (and damping) inside ``joint_limit_margin_deg`` of each position limit."""

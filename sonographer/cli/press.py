@@ -41,7 +41,8 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "press", help="simulate the station: approach, press at a force, optionally slide, retract",
         description="Start above the phantom, approach, press at --force N (hybrid force/impedance control, "
-                    "25 N safety stop), optionally slide, retract; print and save a JSON report.")
+                    "25 N safety stop, safety envelope of docs/station.md), optionally slide, retract; print "
+                    "and save a JSON report.")
     _add_press_arguments(parser)
     parser.add_argument("--report", default=None, help="write the JSON report here")
     parser.add_argument("--meshcat", action="store_true",
@@ -111,7 +112,15 @@ def run_press_command(args) -> int:
     from sonographer.diagrams.press import RunPress, validate_press_options
     from sonographer.imaging.phantoms import get_phantom
 
-    validate_press_options(options, get_phantom(scenario.phantom.name).box_size_m)
+    from sonographer.safety import SETPOINT_MARGIN_N
+
+    validate_press_options(options, get_phantom(scenario.phantom.name).box_size_m,
+                           scenario.controller.max_speed_mm_s)
+    limit = scenario.controller.safety_force_limit_n
+    if options.force_N > limit:
+        print(f"press: --force {options.force_N:g} N is above the {limit:g} N contact-force limit: the controller "
+              f"clamps the setpoint to {limit + SETPOINT_MARGIN_N:g} N and the safety stop trips at the limit",
+              file=sys.stderr)
     meshcat = start_meshcat("press", args.meshcat, args.html, scenario.visualization.publish_period_s)
     result = RunPress(scenario, options, meshcat, progress=True, realtime=args.meshcat)
     report = dict(result.report)
