@@ -11,7 +11,7 @@ compounding and coarse planner + live reward + fine-search supervisor.
     - X_WI              # measured probe pose
     - contact_force     # (1,) N
     - safety_stopped    # (1,) 0/1, the station's latched 25 N stop
-    - phase             # (1,) index into systems.fine_search_supervisor.PHASES
+    - phase             # (1,) index into sonographer.planning.phases.PHASES
     - search_status     # (3,) [moves, best reward, done]
     - reward            # (1,) live reward
     - bmode_image       # abstract uint8 image
@@ -42,7 +42,7 @@ from sonographer.planning.tilt_prior import loop_tilt_prior
 from sonographer.scenario import Scenario
 from sonographer.systems.coarse_planner import CoarsePlannerSystem
 from sonographer.systems.reward_system import RewardSystem
-from sonographer.systems.fine_search_supervisor import DONE, FAILED, PHASES, FineSearchSupervisor
+from sonographer.systems.fine_search_supervisor import FineSearchSupervisor
 from sonographer.systems.sweep_recorder import SweepRecorder
 
 from .station import MakeAcquisitionStation, SolveProbeIK

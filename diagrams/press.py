@@ -1,7 +1,7 @@
 """The press scenario: station + probe command source + loggers, run and measured.
 
 :func:`RunPress` builds the station from a scenario, starts the arm (by IK) with the probe hovering
-above the phantom, plays :func:`~sonographer.systems.probe_command.make_press_plan` and returns a
+above the phantom, plays :func:`~sonographer.planning.trajectories.make_press_plan` and returns a
 :class:`PressResult` with the logs and the report (:func:`press_metrics`).
 """
 
@@ -11,7 +11,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
@@ -20,7 +19,8 @@ from sonographer.errors import SonographerError
 from sonographer.geometry import probe_pose_from_vector
 from sonographer.scenario import Scenario
 from sonographer.systems.hybrid_controller import MONITOR_NAMES
-from sonographer.systems.probe_command import PHASES, ProbeCommandPlan, ProbeCommandSource, make_press_plan
+from sonographer.planning.trajectories import ProbeCommandPlan, make_press_plan
+from sonographer.systems.probe_command import ProbeCommandSource
 
 from .station import MakeAcquisitionStation, SetStationInitialConfiguration, SolveProbeIK
 

@@ -11,9 +11,6 @@ replaced by a new value at every change, and the tick's sample of the measured p
 safety stop in discrete state.  Each period a discrete update takes the sample and an unrestricted
 update just after it runs the machine (see :mod:`sonographer.systems.event_timing`), so a Context can be
 cloned at any time.
-
-The phase constants and the motion planning functions are re-exported here for the code that imports
-them from this module.
 """
 
 from __future__ import annotations
@@ -24,17 +21,11 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from sonographer.planning.config import FineSearchConfig
-from sonographer.planning.motion import (COMFORT_RZ_DEG, face_standoff, make_approach_plan, make_sweep_plan,
-                                        mirror_to_band, smooth_move_plan)
-from sonographer.planning.phases import (APPROACH, DONE, FAILED, FINISH, PHASES, PLAN, SEARCH, SWEEP, PhaseMachine,
+from sonographer.planning.phases import (PLAN, PhaseMachine,
                                         SupervisorSettings, SupervisorState, TickInputs)
 from sonographer.planning.tilt_prior import TiltPrior
 from sonographer.planning.trajectories import ProbeCommandPlan
 from sonographer.systems.event_timing import COMMIT_DELAY_S
-
-__all__ = ["APPROACH", "COMFORT_RZ_DEG", "DONE", "FAILED", "FINISH", "PHASES", "PLAN", "SEARCH", "SWEEP",
-           "FineSearchSupervisor", "face_standoff", "make_approach_plan", "make_sweep_plan", "mirror_to_band",
-           "smooth_move_plan"]
 
 # The sample group: [t, X_WI (16, row-major), contact force, safety stopped].
 _T, _X, _FORCE, _STOP = 0, slice(1, 17), 17, 18

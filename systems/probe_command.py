@@ -1,9 +1,7 @@
 """Probe command source: plays a probe command plan (approach, press, slide, retract) on the station.
 
 The plan itself, its interpolation and the press scenario's plan are pure code in
-:mod:`sonographer.planning.trajectories`; this module is the Drake wrapper.  ``PHASES``,
-``ProbeCommandPlan``, ``make_press_plan`` and ``profiles_for`` are re-exported here for the code that
-imports them from this module.
+:mod:`sonographer.planning.trajectories`; this module is the Drake wrapper.
 """
 
 from __future__ import annotations
@@ -12,12 +10,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from sonographer.planning.trajectories import SEGMENT_PHASES, ProbeCommandPlan, make_press_plan, profiles_for
+from sonographer.planning.trajectories import SEGMENT_PHASES, ProbeCommandPlan
 
 PHASES = SEGMENT_PHASES
 """Phase names; the ``phase`` output carries the index into this tuple."""
-
-__all__ = ["PHASES", "ProbeCommandPlan", "ProbeCommandSource", "make_press_plan", "profiles_for"]
 
 
 class ProbeCommandSource(LeafSystem):

@@ -21,8 +21,9 @@ from sonographer.geometry import probe_pose_from_vector
 from sonographer.planning.coarse import make_pose_grid, plan_coarse, tilt_band_candidates
 from sonographer.planning.config import CoarsePlannerConfig, FineSearchConfig
 from sonographer.planning.tilt_prior import TiltPrior
-from sonographer.systems.fine_search_supervisor import DONE, FineSearchSupervisor
-from sonographer.systems.probe_command import ProbeCommandPlan
+from sonographer.planning.phases import DONE
+from sonographer.systems.fine_search_supervisor import FineSearchSupervisor
+from sonographer.planning.trajectories import ProbeCommandPlan
 from sonographer.tracked.volume import ProjectionMask
 
 

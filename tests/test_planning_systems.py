@@ -16,7 +16,7 @@ from sonographer.planning.coarse import slice_geometry
 from sonographer.planning.config import CoarsePlannerConfig
 from sonographer.planning.scan_path import plan_scan_path
 from sonographer.systems.coarse_planner import CoarsePlannerSystem, plan_from_sequence
-from sonographer.systems.fine_search_supervisor import make_approach_plan, make_sweep_plan
+from sonographer.planning.motion import make_approach_plan, make_sweep_plan
 from sonographer.systems.sweep_recorder import SweepRecorder
 from sonographer.tracked.compounding import CompoundingConfig
 
@@ -178,7 +178,7 @@ def test_visualizer_draws_path_candidates_and_plane():
 
 @pytest.mark.parametrize("rz_deg", [180.0, 95.0, -90.0, 140.0, -50.0, 0.0, 134.0, -46.0])
 def test_mirror_to_band_keeps_the_plane_and_the_comfortable_yaw(rz_deg):
-    from sonographer.systems.fine_search_supervisor import COMFORT_RZ_DEG, mirror_to_band
+    from sonographer.planning.motion import COMFORT_RZ_DEG, mirror_to_band
 
     v = np.array([0.5, 0.01, 0.06, math.radians(12.0), 0.0, math.radians(rz_deg)])
     m = mirror_to_band(v)

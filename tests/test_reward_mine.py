@@ -1,6 +1,5 @@
 """MINE: the DV bound, the bias-corrected moving average, and a Gaussian closed form."""
 
-import math
 
 import pytest
 import torch

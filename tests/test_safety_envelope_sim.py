@@ -20,7 +20,8 @@ from sonographer.diagrams.station import MakeAcquisitionStation, SetStationIniti
 from sonographer.geometry import probe_pose_from_vector
 from sonographer.safety import PEAK_FORCE_BOUND_N, RELIEF_TIME_S, RELIEVED_FORCE_N
 from sonographer.scenario import RANGES, load_scenario, validate_scenario
-from sonographer.systems.probe_command import ProbeCommandPlan, ProbeCommandSource, make_press_plan
+from sonographer.planning.trajectories import ProbeCommandPlan, make_press_plan
+from sonographer.systems.probe_command import ProbeCommandSource
 
 
 def _in_range(key, low=None, high=None):

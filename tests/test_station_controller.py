@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from sonographer.geometry import probe_pose_from_vector, rot_x, rot_y, rot_z
+from sonographer.geometry import probe_pose_from_vector, rot_x, rot_z
 from sonographer.scenario import ControllerConfig
 from sonographer.systems.hybrid_controller import (ControllerState, damping_from_inertia, hybrid_wrench,
                                                    rotation_error)
-from sonographer.systems.probe_command import ProbeCommandPlan, make_press_plan
+from sonographer.planning.trajectories import ProbeCommandPlan, make_press_plan
 from sonographer.systems.probe_sensor import wrench_about_point
 
 

@@ -14,7 +14,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from sonographer.cli import main
 from sonographer.tracked.compounding import compound

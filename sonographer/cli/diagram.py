@@ -124,7 +124,8 @@ def run_diagram_command(args) -> int:
     if args.with_command:
         import numpy as np
 
-        from sonographer.systems.probe_command import ProbeCommandSource, make_press_plan
+        from sonographer.planning.trajectories import make_press_plan
+        from sonographer.systems.probe_command import ProbeCommandSource
 
         builder = DiagramBuilder()
         builder.AddNamedSystem("station", station)

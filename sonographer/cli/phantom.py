@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 
-from sonographer.cli import _args
 
 
 def register(subparsers) -> None:
@@ -29,7 +28,6 @@ def register(subparsers) -> None:
 
 
 def run_phantom(args: argparse.Namespace) -> int:
-    import numpy as np
 
     from sonographer.errors import SonographerError
     from sonographer.imaging.phantoms import get_phantom, list_phantoms

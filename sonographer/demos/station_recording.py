@@ -48,7 +48,8 @@ def record_in_station(config, plan: ExpertPlan, index: int):
 
     from sonographer.diagrams.station import MakeAcquisitionStation, SetStationInitialConfiguration, SolveProbeIK
     from sonographer.imaging.presets import get_preset
-    from sonographer.systems.probe_command import ProbeCommandPlan, ProbeCommandSource
+    from sonographer.planning.trajectories import ProbeCommandPlan
+    from sonographer.systems.probe_command import ProbeCommandSource
     from sonographer.systems.sweep_recorder import SweepRecorder
 
     scenario = station_scenario(config)
