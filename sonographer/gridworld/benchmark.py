@@ -4,19 +4,23 @@ For each target kind (point, line) and each of ``repetitions`` random targets:
 
 1. the sub-optimal demonstrator makes 5 (point) or 10 (line) demonstrations (:mod:`.demos`);
 2. every method turns them into a reward map over the cells: ``ground_truth`` (1 on the target, 0
-   elsewhere), ``me_irl`` (:mod:`.maxent`), ``ptr``, ``gpsr`` and ``improved`` (:mod:`.learners`);
+   elsewhere), ``me_irl`` (:mod:`.maxent`), ``ptr`` (published constants), ``ptr_score`` (PTR with
+   the improved GPSR's loss fix), ``gpsr`` and ``improved`` (:mod:`.learners`);
 3. each map becomes a Q-learning task by ONE protocol, the same for every method
-   (:func:`goal_mask`): the map is scaled to [0, 1]; its goal is the set of cells within
-   ``goal_tolerance`` of its maximum; arriving in a goal cell pays 1 and ends the episode, every other
-   move pays 0.  For the ground-truth map the goal is exactly the target, so the ground-truth row is
-   the plain sparse task;
+   (:func:`.criteria.target_goal_mask`): the map is scaled to [0, 1]; its goal is the set of its
+   ``|target|`` best cells (1 for a point, 5 for a line; widened by ``goal_tolerance``); arriving in a
+   goal cell pays 1 and ends the episode, every other move pays 0.  For the ground-truth map the goal
+   is exactly the target, so the ground-truth row is the plain sparse task;
 4. Q-learning trains on it for 500 episodes of at most 100 moves from random starts off the goal;
 5. its greedy policy runs from ``starts`` random cells off the true target (the same cells for every
    method); a trial succeeds when the agent stops (its episode ends) on a TRUE target cell within 100
    moves.
 
-Success rate = successful trials / (repetitions x starts), in percent.  Every random draw comes from
-one seed through ``numpy.random.SeedSequence``, so equal seeds give equal tables.
+Success rate = successful trials / (repetitions x starts), in percent.  For line targets the run
+also repeats steps 3-5 with the point-style goal (the map's maximum alone, :func:`.criteria.goal_mask`),
+after the main trials and from the same random stream, so it changes none of the main figures.
+Every random draw comes from one seed through ``numpy.random.SeedSequence``, so equal seeds give
+equal tables.
 """
 
 from __future__ import annotations
@@ -27,23 +31,28 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from sonographer.errors import SonographerError
+from sonographer.gridworld.criteria import (argmax_on_target, goal_mask, target_goal_mask,
+                                            target_recovered)
 from sonographer.gridworld.demos import DemonstratorConfig, make_demonstrations
-from sonographer.gridworld.learners import LEARNERS, RankingConfig, encode_cells, train_ranking_rewards
+from sonographer.gridworld.learners import LEARNERS, RankingConfig, encode_cells, fit_ranking_rewards
 from sonographer.gridworld.maxent import MaxEntConfig, maxent_irl
 from sonographer.gridworld.qlearning import QLearningConfig, q_learning, rollout
 from sonographer.gridworld.world import TARGET_KINDS, GridWorld, make_target, random_starts
 
-METHODS: tuple[str, ...] = ("ground_truth", "me_irl", "ptr", "gpsr", "improved")
+METHODS: tuple[str, ...] = ("ground_truth", "me_irl", "ptr", "ptr_score", "gpsr", "improved")
 """Methods of the table, in row order."""
 
-ABLATIONS: tuple[str, ...] = ("nearest_end_only", "score_only")
-"""Optional rows: each of the improvement's two changes alone (``sonographer gridworld --ablation``)."""
+ABLATIONS: tuple[str, ...] = ("nearest_end_only", "score_only", "ptr_unit_k")
+"""Optional rows (``sonographer gridworld --ablation``): each of the improvement's two changes alone,
+and PTR's eq. 4 read literally (``k_re = 1`` on the [0, 1] reward, a loss no pair can meet)."""
 
 ALL_METHODS: tuple[str, ...] = METHODS + ABLATIONS
 
-METHOD_LABELS = {"ground_truth": "Ground truth", "me_irl": "ME-IRL", "ptr": "PTR", "gpsr": "GPSR",
+METHOD_LABELS = {"ground_truth": "Ground truth", "me_irl": "ME-IRL", "ptr": "PTR (published constants)",
+                 "ptr_score": "PTR (same fix as improved GPSR)", "gpsr": "GPSR",
                  "improved": "Improved GPSR (ours)", "nearest_end_only": "  ablation: pairing only",
-                 "score_only": "  ablation: score loss only"}
+                 "score_only": "  ablation: score loss only",
+                 "ptr_unit_k": "  ablation: PTR k_re=1 on [0,1]"}
 
 PAPER_SUCCESS_RATE: dict[str, dict[str, float]] = {
     "ground_truth": {"point": 99.3, "line": 100.0},
@@ -51,7 +60,7 @@ PAPER_SUCCESS_RATE: dict[str, dict[str, float]] = {
     "ptr": {"point": 47.0, "line": 33.2},
     "gpsr": {"point": 72.0, "line": 84.5},
 }
-"""The paper's Table 1, percent of 400 trials."""
+"""The paper's Table 1, percent of 400 trials (its PTR row sits beside ours with published constants)."""
 
 DEMOS_PER_TARGET = {"point": 5, "line": 10}
 """Demonstrations per target, as in the paper."""
@@ -69,7 +78,7 @@ class BenchmarkConfig:
         evaluation: Q-learning on each inferred reward (the paper: 500 episodes of at most 100 steps).
         maxent: ME-IRL settings.
         ranking: PTR / GPSR / improved training.
-        goal_tolerance: goal cells are those within this fraction of the map's range of its maximum.
+        goal_tolerance: widens the target-sized goal by this fraction of the map's range.
         methods: methods to run (ground_truth is always run).
         targets: target kinds to run.
     """
@@ -99,14 +108,6 @@ class BenchmarkConfig:
             raise SonographerError(f"goal_tolerance must be in [0, 1); got {self.goal_tolerance}")
 
 
-def normalize_maps(maps: np.ndarray) -> np.ndarray:
-    """Scales every reward map (B, S) to [0, 1] by its own minimum and maximum (a flat map -> all 1)."""
-    maps = np.asarray(maps, dtype=float)
-    low = maps.min(axis=1, keepdims=True)
-    span = maps.max(axis=1, keepdims=True) - low
-    return np.where(span > 0, (maps - low) / np.where(span > 0, span, 1.0), 1.0)
-
-
 def pair_accuracy(reward_map: np.ndarray, target: np.ndarray, cells: np.ndarray, coordinates: np.ndarray) -> float:
     """Fraction of pairs of ``cells`` that ``reward_map`` (S,) orders as the true distance to the target.
 
@@ -127,11 +128,6 @@ def pair_accuracy(reward_map: np.ndarray, target: np.ndarray, cells: np.ndarray,
     return float(np.mean(np.where(predicted == 0, 0.5, predicted == truth)))
 
 
-def goal_mask(maps: np.ndarray, tolerance: float) -> np.ndarray:
-    """The protocol's goal cells (B, S) bool: within ``tolerance`` (of the range) of each map's maximum."""
-    return normalize_maps(maps) >= 1.0 - tolerance - 1e-12
-
-
 @dataclass
 class KindResult:
     """Everything measured for one target kind.
@@ -141,14 +137,19 @@ class KindResult:
         demos: per repetition, the demonstrations (arrays of cells).
         demonstrator_success: (R,) fraction of the demonstrator's rollouts that reached the target.
         maps: method -> (R, S) raw reward maps.
-        successes: method -> (R, starts) bool trial outcomes.
+        ranking_loss: ranking learner -> (R,) final mean pair loss of its networks (nats).
+        successes: method -> (R, starts) bool trial outcomes (target-sized goal).
+        successes_max_goal: method -> (R, starts) bool trial outcomes with the point-style goal (the
+            map's maximum alone); only for targets of more than one cell (lines).
     """
 
     targets: np.ndarray
     demos: list[list[np.ndarray]]
     demonstrator_success: np.ndarray
     maps: dict[str, np.ndarray]
+    ranking_loss: dict[str, np.ndarray] = field(default_factory=dict)
     successes: dict[str, np.ndarray] = field(default_factory=dict)
+    successes_max_goal: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass
@@ -174,9 +175,20 @@ class BenchmarkResult:
         """The JSON report (see docs/gridworld.md for the keys)."""
         per_rep = {m: {k: (100.0 * r.successes[m].mean(axis=1)).tolist() for k, r in self.kinds.items()}
                    for m in self.config_methods}
-        argmax_on_target = {
-            m: {k: float(np.mean(r.targets[np.arange(len(r.targets)), r.maps[m].argmax(axis=1)]))
-                for k, r in self.kinds.items()} for m in self.config_methods}
+        argmax = {m: {k: float(np.mean(argmax_on_target(r.maps[m], r.targets))) for k, r in self.kinds.items()}
+                  for m in self.config_methods}
+        recovered = {m: {k: float(np.mean(target_recovered(r.maps[m], r.targets))) for k, r in self.kinds.items()}
+                     for m in self.config_methods}
+        visited = {k: _visited_mask(r.demos, r.targets.shape[1]) for k, r in self.kinds.items()}
+        recovered_visited = {
+            m: {k: float(np.mean(target_recovered(r.maps[m], r.targets, visited[k]))) for k, r in self.kinds.items()}
+            for m in self.config_methods}
+        demonstrated = {k: float(np.mean((r.targets & visited[k]).sum(axis=1) / r.targets.sum(axis=1)))
+                        for k, r in self.kinds.items()}
+        max_goal = {m: {k: 100.0 * float(r.successes_max_goal[m].mean()) for k, r in self.kinds.items()
+                        if r.successes_max_goal} for m in self.config_methods}
+        losses = {m: {k: float(np.mean(r.ranking_loss[m])) for k, r in self.kinds.items()}
+                  for m in self.config_methods if m in LEARNERS}
         coordinates = GridWorld(self.config.size).cell_coordinates()
         accuracy = {m: {k: float(np.nanmean([pair_accuracy(r.maps[m][b], r.targets[b], np.concatenate(r.demos[b]),
                                                           coordinates) for b in range(len(r.targets))]))
@@ -186,7 +198,12 @@ class BenchmarkResult:
             "success_rate": self.success_rate,
             "paper_success_rate": PAPER_SUCCESS_RATE,
             "success_rate_per_target": per_rep,
-            "map_argmax_on_target": argmax_on_target,
+            "map_target_recovered": recovered,
+            "map_target_recovered_on_demonstrated_cells": recovered_visited,
+            "target_cells_demonstrated": demonstrated,
+            "map_argmax_on_target": argmax,
+            "success_rate_max_goal": max_goal,
+            "ranking_final_loss": losses,
             "map_pair_accuracy": accuracy,
             "trials_per_kind": self.config.repetitions * self.config.starts,
             "demonstrator_success_rate": {k: r.demonstrator_success.tolist() for k, r in self.kinds.items()},
@@ -195,6 +212,14 @@ class BenchmarkResult:
             "seconds": self.seconds,
             "config": asdict(self.config),
         }
+
+
+def _visited_mask(demos: list[list[np.ndarray]], n_states: int) -> np.ndarray:
+    """(R, S) bool: the cells some demonstration of each repetition visited."""
+    mask = np.zeros((len(demos), n_states), dtype=bool)
+    for b, task in enumerate(demos):
+        mask[b, np.concatenate(task)] = True
+    return mask
 
 
 def run_benchmark(config: BenchmarkConfig = BenchmarkConfig(), seed: int = 0, progress: bool = True) -> BenchmarkResult:
@@ -220,6 +245,7 @@ def run_benchmark(config: BenchmarkConfig = BenchmarkConfig(), seed: int = 0, pr
         targets = np.stack([make_target(world, kind, s_target) for _ in range(config.repetitions)])
         demos, stats = make_demonstrations(world, targets, DEMOS_PER_TARGET[kind], config.demonstrator, s_demo)
         maps = {"ground_truth": targets.astype(float)}
+        losses: dict[str, np.ndarray] = {}
         seconds[f"{kind}_demonstrations"] = time.perf_counter() - start
         if "me_irl" in methods:
             start = time.perf_counter()
@@ -229,10 +255,11 @@ def run_benchmark(config: BenchmarkConfig = BenchmarkConfig(), seed: int = 0, pr
         rank_seeds = s_rank.integers(2**31, size=(len(learned), config.repetitions))
         for j, method in enumerate(learned):
             start = time.perf_counter()
-            maps[method] = train_ranking_rewards(method, demos, coordinates, cells, config.ranking, rank_seeds[j])
+            fit = fit_ranking_rewards(method, demos, coordinates, cells, config.ranking, rank_seeds[j])
+            maps[method], losses[method] = fit.maps, fit.final_loss
             seconds[f"{kind}_{method}"] = time.perf_counter() - start
             bar.update(config.repetitions)
-        kinds[kind] = KindResult(targets, demos, stats["success_rate"], maps)
+        kinds[kind] = KindResult(targets, demos, stats["success_rate"], maps, losses)
         eval_rngs[kind] = (s_eval, s_start)
 
     # Q-learning on every map of every kind at once, then the greedy trials.
@@ -240,29 +267,44 @@ def run_benchmark(config: BenchmarkConfig = BenchmarkConfig(), seed: int = 0, pr
     for kind, result in kinds.items():
         s_eval, s_start = eval_rngs[kind]
         stacked = np.concatenate([result.maps[m] for m in methods])
-        goal = goal_mask(stacked, config.goal_tolerance)
-        start_mask = ~goal | goal.all(axis=1, keepdims=True)
-        Q = q_learning(next_state, goal.astype(float), goal, start_mask, config.evaluation, s_eval)
+        all_targets = np.tile(result.targets, (len(methods), 1))
         trial_starts = np.stack([random_starts(t, config.starts, s_start) for t in result.targets])
         trial_starts = np.tile(trial_starts, (len(methods), 1))
-        runs = rollout(Q, next_state, trial_starts, goal, config.evaluation.max_steps, s_eval)
-        on_target = np.tile(result.targets, (len(methods), 1))[np.arange(len(stacked))[:, None], runs.final]
-        success = (runs.reached & on_target).reshape(len(methods), config.repetitions, config.starts)
-        result.successes = {m: success[i] for i, m in enumerate(methods)}
+        goal = target_goal_mask(stacked, all_targets.sum(axis=1), config.goal_tolerance)
+        result.successes = _trials(next_state, goal, all_targets, trial_starts, methods, config, s_eval)
+        if all_targets.sum(axis=1).max() > 1:  # the point-style goal differs only for lines
+            goal = goal_mask(stacked, config.goal_tolerance)
+            result.successes_max_goal = _trials(next_state, goal, all_targets, trial_starts, methods, config,
+                                                s_eval)
     seconds["q_learning_and_trials"] = time.perf_counter() - start
     bar.update(1)
     bar.close()
     return BenchmarkResult(config, seed, kinds, seconds)
 
 
+def _trials(next_state: np.ndarray, goal: np.ndarray, targets: np.ndarray, trial_starts: np.ndarray,
+            methods: tuple[str, ...], config: BenchmarkConfig, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Q-learning on the goals (M*R, S), then the greedy trials; method -> (R, starts) bool successes.
+
+    A trial succeeds when the agent's episode ends (it enters a goal cell) on a cell of ``targets``
+    (M*R, S) within the step limit.
+    """
+    start_mask = ~goal | goal.all(axis=1, keepdims=True)
+    Q = q_learning(next_state, goal.astype(float), goal, start_mask, config.evaluation, rng)
+    runs = rollout(Q, next_state, trial_starts, goal, config.evaluation.max_steps, rng)
+    on_target = targets[np.arange(len(goal))[:, None], runs.final]
+    success = (runs.reached & on_target).reshape(len(methods), config.repetitions, config.starts)
+    return {m: success[i] for i, m in enumerate(methods)}
+
+
 def format_table(result: BenchmarkResult) -> str:
     """The success-rate table with the paper's figures beside ours, as plain text."""
     rates = result.success_rate
     kinds = list(result.kinds)
-    header = f"{'method':<28}" + "".join(f"{k + ' ours':>12}{k + ' paper':>13}" for k in kinds)
+    header = f"{'method':<34}" + "".join(f"{k + ' ours':>12}{k + ' paper':>13}" for k in kinds)
     lines = [header, "-" * len(header)]
     for method in result.config_methods:
-        row = f"{METHOD_LABELS[method]:<28}"
+        row = f"{METHOD_LABELS[method]:<34}"
         for k in kinds:
             paper = PAPER_SUCCESS_RATE.get(method, {}).get(k)
             row += f"{rates[method][k]:>11.1f}%" + (f"{paper:>12.1f}%" if paper is not None else f"{'-':>13}")

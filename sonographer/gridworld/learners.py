@@ -7,8 +7,19 @@ a one-hot vector over the grid (default) or as its ``(row, col)`` scaled to [-1,
 (:func:`encode_cells`), the grid-world counterpart of an image's latent code.  The spatial cue of
 the labels (the "probe pose") is the cell's ``(row, col)``.
 
-- **PTR** (Burke et al.): pairs of frames within each demonstration, the later frame labelled better;
-  ``P(g = 1) = sigmoid(r2 - r1)`` on the [0, 1] rewards (paper eq. 4, ``k_re = 1``).
+Every learner has the same network and the same training; they differ only in the pairs and the loss
+(:data:`LEARNERS`):
+
+- **PTR** (Burke et al., paper section III-A): pairs of frames within each demonstration, the later
+  frame labelled better.  Two variants, neither handicapped against GPSR:
+
+  * ``ptr`` (published constants): BCE on ``sigmoid(k_re (r2 - r1))`` on the [0, 1] reward with the
+    paper's one published ``k_re = 10`` (eq. 10), i.e. exactly GPSR's loss; only the pairs differ.
+    Eq. 4 writes PTR's Bernoulli without a coefficient, but on a [0, 1] reward ``k_re = 1`` cannot
+    satisfy any pair (``sigmoid(1) = 0.73`` at best, a loss floor of 0.31 per pair, see
+    :func:`pair_loss_floor`); that literal reading is the ablation ``ptr_unit_k``;
+  * ``ptr_score`` (the same fix as improved GPSR): BCE on ``sigmoid(s2 - s1)`` on the FCN's
+    pre-sigmoid score.
 - **GPSR** (paper section III-B): the generalized global distance of every frame to *its own*
   demonstration's end (eqs. 1-3 on 2-D coordinates: one translational group), all pairs over all
   demonstrations labelled by distance, ``P(g = 1) = sigmoid(10 (r2 - r1))`` (eq. 10, ``k_re = 10``).
@@ -55,14 +66,31 @@ class LearnerSpec:
 
 
 LEARNERS: dict[str, LearnerSpec] = {
-    "ptr": LearnerSpec("temporal", on_score=False, k_re=1.0),
+    # PTR with the paper's published loss constant (k_re = 10 on the [0, 1] reward, as GPSR).
+    "ptr": LearnerSpec("temporal", on_score=False, k_re=10.0),
+    # PTR with the same loss fix as the improved GPSR (Bradley-Terry on the pre-sigmoid score).
+    "ptr_score": LearnerSpec("temporal", on_score=True, k_re=1.0),
     "gpsr": LearnerSpec("own_end", on_score=False, k_re=10.0),
     "improved": LearnerSpec("nearest_end", on_score=True, k_re=1.0),
     # Ablations of the improvement: each of its two changes alone.
     "nearest_end_only": LearnerSpec("nearest_end", on_score=False, k_re=10.0),
     "score_only": LearnerSpec("own_end", on_score=True, k_re=1.0),
+    # PTR's eq. 4 read literally: k_re = 1 on the [0, 1] reward, a loss no pair can meet.
+    "ptr_unit_k": LearnerSpec("temporal", on_score=False, k_re=1.0),
 }
 """The ranking learners by name."""
+
+
+def pair_loss_floor(spec: LearnerSpec) -> float:
+    """The smallest BCE a learner can reach on one strictly ordered pair (label 1), in nats.
+
+    On the [0, 1] reward the logit ``k_re (r2 - r1)`` is at most ``k_re``, so the loss is at least
+    ``log(1 + exp(-k_re))`` (0.313 for ``k_re = 1``, 4.5e-5 for ``k_re = 10``); on the unbounded score
+    the infimum is 0.
+    """
+    if spec.on_score:
+        return 0.0
+    return float(np.log1p(np.exp(-spec.k_re)))
 
 
 @dataclass(frozen=True)
@@ -164,17 +192,38 @@ def cell_pair_weights(cells: np.ndarray, pairs: np.ndarray,
     return unique, np.stack(np.divmod(keys, len(unique)), axis=1), mean_g, counts
 
 
+@dataclass(frozen=True)
+class RankingFit:
+    """The outcome of :func:`fit_ranking_rewards`.
+
+    Attributes:
+        maps: (B, S) float scores (or rewards) of every cell.
+        final_loss: (B,) each task's mean pair BCE (nats) at the last training step.
+    """
+
+    maps: np.ndarray
+    final_loss: np.ndarray
+
+
 def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndarray]], coordinates: np.ndarray,
                           features: np.ndarray, config: RankingConfig = RankingConfig(),
                           seeds: Sequence[int] | None = None, map_scores: bool = True) -> np.ndarray:
-    """Trains one :class:`RewardHead` per task with a ranking learner; returns reward maps (B, S).
+    """The reward maps (B, S) of :func:`fit_ranking_rewards` (same arguments)."""
+    return fit_ranking_rewards(method, demos_per_task, coordinates, features, config, seeds, map_scores).maps
+
+
+def fit_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndarray]], coordinates: np.ndarray,
+                        features: np.ndarray, config: RankingConfig = RankingConfig(),
+                        seeds: Sequence[int] | None = None, map_scores: bool = True) -> RankingFit:
+    """Trains one :class:`RewardHead` per task with a ranking learner; returns its maps and final loss.
 
     The B networks are independent (their own initialization, pairs and Adam state) but are trained
     together with ``torch.func.vmap`` so that one step updates all of them.  Each step is a full
     pass over all labelled pairs (aggregated by :func:`cell_pair_weights`, exact, no sampling).
 
     Args:
-        method: a key of :data:`LEARNERS` (``"ptr"``, ``"gpsr"``, ``"improved"``, ablations).
+        method: a key of :data:`LEARNERS` (``"ptr"``, ``"ptr_score"``, ``"gpsr"``, ``"improved"``,
+            ablations).
         demos_per_task: per task, its demonstrations as arrays of visited cells (start first).
         coordinates: (S, 2) ``(row, col)`` of every cell: the spatial cue ("probe pose") of the labels.
         features: (S, F) encoded cells (:func:`encode_cells`): the network input.
@@ -184,7 +233,7 @@ def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndar
             float32 saturation ties) instead of the rewards in [0, 1].
 
     Returns:
-        (B, S) float scores (or rewards) of every cell.
+        the (B, S) maps and the (B,) final mean pair loss of every task.
     """
     import copy
 
@@ -239,14 +288,19 @@ def train_ranking_rewards(method: str, demos_per_task: Sequence[Sequence[np.ndar
     i1 = torch.from_numpy(pair_index[..., 0])
     i2 = torch.from_numpy(pair_index[..., 1])
     k_re = spec.k_re
-    for _ in range(config.steps):
+
+    def task_losses() -> "torch.Tensor":  # (B,) each task's weighted mean BCE
         r = batched(params, buffers, x_t)
         logits = ranking_logits(torch.gather(r, 1, i1), torch.gather(r, 1, i2), k_re)
-        loss = F.binary_cross_entropy_with_logits(logits, g_t, weight=w_t, reduction="sum")
+        return F.binary_cross_entropy_with_logits(logits, g_t, weight=w_t, reduction="none").sum(dim=1)
+
+    for _ in range(config.steps):
+        loss = task_losses().sum()
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
     query = torch.from_numpy(np.asarray(features, dtype=np.float32))
     with torch.no_grad():
+        final_loss = task_losses().numpy().astype(float)
         maps = vmap(scores_of if map_scores else rewards_of, in_dims=(0, 0, None))(params, buffers, query)
-    return maps.numpy().astype(float)
+    return RankingFit(maps.numpy().astype(float), final_loss)

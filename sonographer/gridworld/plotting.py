@@ -6,7 +6,8 @@ import os
 
 import numpy as np
 
-from sonographer.gridworld.benchmark import METHOD_LABELS, BenchmarkResult, normalize_maps
+from sonographer.gridworld.benchmark import METHOD_LABELS, BenchmarkResult
+from sonographer.gridworld.criteria import normalize_maps, target_goal_mask
 from sonographer.reporting import atomic_write_bytes
 
 
@@ -14,7 +15,8 @@ def plot_reward_maps(result: BenchmarkResult, path: str | os.PathLike, repetitio
     """Writes the reward maps of one repetition (target) of every method and kind to ``path``.
 
     Each panel shows the map scaled to [0, 1] (yellow = 1), the demonstrations as red lines, the
-    true target cells outlined in white and the map's maximum (the protocol's goal) as a cyan cross.
+    true target cells outlined in white and the protocol's goal (the map's ``|target|`` best cells)
+    as cyan crosses.
     The format follows the file name's extension (png, pdf, svg).
     """
     import io
@@ -42,7 +44,7 @@ def plot_reward_maps(result: BenchmarkResult, path: str | os.PathLike, repetitio
             for cell in np.flatnonzero(res.targets[repetition]):
                 r, c = divmod(int(cell), size)
                 ax.add_patch(Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, edgecolor="white", linewidth=1.2))
-            peak = np.flatnonzero(grid.reshape(-1) >= grid.max())
+            peak = np.flatnonzero(target_goal_mask(grid.reshape(1, -1), int(res.targets[repetition].sum()))[0])
             pr, pc = np.divmod(peak, size)
             ax.plot(pc, pr, "x", color="cyan", markersize=6, markeredgewidth=1.5)
             rate = 100.0 * float(res.successes[method].mean())
