@@ -8,7 +8,8 @@ import pytest
 from sonographer.cli import main
 from sonographer.errors import SonographerError
 from sonographer.gridworld.benchmark import (METHODS, PAPER_SUCCESS_RATE, BenchmarkConfig, format_table,
-                                             goal_mask, normalize_maps, run_benchmark)
+                                             run_benchmark)
+from sonographer.gridworld.criteria import goal_mask, normalize_maps
 from sonographer.gridworld.learners import RankingConfig
 from sonographer.gridworld.maxent import MaxEntConfig
 from sonographer.gridworld.qlearning import QLearningConfig
