@@ -156,3 +156,25 @@ def check_distinct_inputs(paths: Sequence[str | os.PathLike], flag: str = "--dem
                     raise SonographerError(f"{flag} names {inner_raw}, which is inside {outer_raw} that it "
                                            "also names; give each input once")
         seen.append((path, real))
+
+
+RUNS_ENV = "SONOGRAPHER_RUNS"
+"""Environment variable naming the folder under which commands create their default output folders."""
+
+
+def default_run_folder(command: str, now: float | None = None) -> Path:
+    """A new, not yet existing folder ``<runs>/<command>-YYYYmmdd-HHMMSS[-k]`` for a command's outputs.
+
+    ``<runs>`` is ``$SONOGRAPHER_RUNS`` or ``~/sonographer-runs``: outside any source tree, so results are
+    never written into the repository by default, and a fresh name per run, so an earlier run's files are
+    never overwritten.  ``now`` (seconds since the epoch) fixes the time stamp; the folder is not created.
+    """
+    import time
+
+    root = Path(os.environ.get(RUNS_ENV) or "~/sonographer-runs").expanduser()
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
+    folder, k = root / f"{command}-{stamp}", 1
+    while folder.exists():
+        k += 1
+        folder = root / f"{command}-{stamp}-{k}"
+    return folder

@@ -9,6 +9,7 @@ Examples::
     sonographer scan --scenario my.yaml --model ckpt.pt --report scan.json
     sonographer scan --strategy grid                   # the paper's 625-move fine search
     sonographer scan --html scan.html --meshcat        # replay page / live view
+    sonographer bench scan --short --report bench_scan.json   # wall time per phase and per part
     sonographer bench plan --report bench_plan.json
     sonographer bench fine-search --starts 5 --report bench_fine.json
 """
@@ -53,9 +54,10 @@ def register(subparsers) -> None:
                              "and randomized phantoms) instead of the one-phantom default")
     parser.add_argument("--strategy", default=None, choices=("grid", "pattern", "golden"),
                         help="fine-search strategy (default: the scenario's fine_search.strategy)")
-    parser.add_argument("--out", default="scan_output", metavar="DIR",
+    parser.add_argument("--out", default=None, metavar="DIR",
                         help="folder for the volume (volume.nrrd), the B-mode video (bmode.mp4), the run's log "
-                             "(scan.log) and, without --report, report.json (default: scan_output)")
+                             "(scan.log) and, without --report, report.json (default: a new folder "
+                             "~/sonographer-runs/scan-<date>-<time>, or under $SONOGRAPHER_RUNS)")
     parser.add_argument("--report", default=None, help="write the JSON report here (default: DIR/report.json)")
     parser.add_argument("--meshcat", action="store_true",
                         help="serve a live Meshcat view on localhost and run at real-time speed")
@@ -65,7 +67,17 @@ def register(subparsers) -> None:
 
 
 def register_bench(bench_subparsers) -> None:
-    """Adds ``sonographer bench plan``."""
+    """Adds ``sonographer bench scan``, ``bench plan`` and ``bench fine-search``."""
+    parser = bench_subparsers.add_parser(
+        "scan", help="one scan with its wall time and real-time factor per phase and per part (physics, imaging, ...)")
+    parser.add_argument("--scenario", default="default", help="scenario name or YAML path (default: default)")
+    parser.add_argument("--short", action="store_true",
+                        help="a shorter scan: one 50 mm sweep line, a coarser coarse-plan grid, at most 10 fine moves")
+    parser.add_argument("--eager-imaging", action="store_true",
+                        help="make a live image at every imaging tick, as before on-demand imaging (for comparison)")
+    parser.add_argument("--model", default=None, metavar="CKPT", help="reward checkpoint (default: shipped, by anatomy)")
+    parser.add_argument("--report", default=None, help="write the JSON report here")
+    parser.set_defaults(func=run_bench_scan)
     parser = bench_subparsers.add_parser(
         "plan", help="coarse planner on a default volume: slice and reward ms per image, plan time, images")
     parser.add_argument("--model", default=None, metavar="CKPT", help="reward checkpoint (default: shipped vessel)")
@@ -165,7 +177,7 @@ def run_scan_command(args: argparse.Namespace) -> int:
     from sonographer.imaging.phantoms import get_phantom
     from sonographer.planning.scan_run import RunScan, phase_log_lines
     from sonographer.planning.scan_setup import match_live_image_size
-    from sonographer.reporting import atomic_write_bytes, check_output_path, write_json_report
+    from sonographer.reporting import atomic_write_bytes, check_output_path, default_run_folder, write_json_report
     from sonographer.scenario import resolve_scenario_path
     from sonographer.tracked.volume import write_volume
 
@@ -174,7 +186,7 @@ def run_scan_command(args: argparse.Namespace) -> int:
     scenario_path = resolve_scenario_path(args.scenario)
     match_live_image_size(scenario, scorer, scenario_path)  # unless the file sets it
     inputs = [scenario_path, model_path]
-    out = Path(args.out)
+    out = Path(args.out) if args.out else default_run_folder("scan")
     report_path = check_output_path(args.report or out / "report.json", inputs)
     volume_path = check_output_path(out / "volume.nrrd", inputs)
     video_path = check_output_path(out / "bmode.mp4", inputs)
@@ -241,6 +253,32 @@ def format_scan_summary(r: dict) -> str:
         f"total {_fmt(r.get('total_wall_s'), '.1f')} s wall for {_fmt(r.get('sim_time_s'), '.1f')} s simulated",
     ]
     return "\n".join(lines)
+
+
+def run_bench_scan(args: argparse.Namespace) -> int:
+    """Handler of ``sonographer bench scan``: runs one timed scan, prints the tables, writes the report."""
+    from sonographer.imaging.phantoms import get_phantom
+    from sonographer.planning.bench_scan import bench_scan, format_bench_scan
+    from sonographer.planning.scan_setup import match_live_image_size
+    from sonographer.reporting import check_output_path, write_json_report
+    from sonographer.scenario import resolve_scenario_path
+
+    if args.report:
+        check_output_path(args.report)
+    scenario = scan_scenario(args)
+    import torch
+
+    torch.set_num_threads(1)
+    scorer, model_path = load_scorer(args.model, get_phantom(scenario.phantom.name).kind)
+    match_live_image_size(scenario, scorer, resolve_scenario_path(args.scenario))
+    report = bench_scan(scenario, scorer, short=args.short, on_demand_imaging=not args.eager_imaging,
+                        progress=sys.stderr.isatty())
+    report["model"] = str(model_path)
+    print(format_bench_scan(report))
+    if args.report:
+        write_json_report(args.report, report)
+        print(f"bench scan: wrote {args.report}", file=sys.stderr)
+    return 0 if report["status"] == "done" else 1
 
 
 def run_bench_plan(args: argparse.Namespace) -> int:
