@@ -38,7 +38,12 @@ def register(subparsers) -> None:
     p.add_argument("--pose", nargs=6, type=_args.FiniteFloat(), required=True, metavar=("X", "Y", "Z", "RX", "RY", "RZ"),
                    help="probe pose in the phantom frame: x y z in mm (z = 0 on the surface, negative "
                         "pressed in), rx ry rz in degrees")
-    p.add_argument("--preset", default=None, help="vascular or exvivo (default: by phantom kind)")
+    p.add_argument("--preset", default=None,
+                   help="vascular or exvivo (legacy formation, default by phantom kind), scanner_vascular or "
+                        "scanner_exvivo (scanner formation; see docs/imaging.md)")
+    p.add_argument("--domain-seed", type=int, default=None,
+                   help="draw the scanner preset's probe, display and texture settings from the domain "
+                        "vocabulary with this seed (needs a scanner_* preset)")
     p.add_argument("--gain-db", type=float, default=None,
                    help="display gain, dB in [0, 120] (default: the preset's 66)")
     p.add_argument("--force", type=float, default=5.0, help="contact force, N (0: no contact; default 5)")
@@ -60,6 +65,12 @@ def register(subparsers) -> None:
     v.add_argument("--seed", type=int, default=0, help="seed of pymust's scatterers and our speckle")
     v.add_argument("--figure", default=None, help="write a PNG of both envelope images here")
     v.add_argument("--report", default="validate_imaging.json", help="JSON report (default validate_imaging.json)")
+    v.add_argument("--display", action="store_true",
+                   help="compare instead at the loop's display size (128 x 128) on the vessel phantom's geometry: "
+                        "the scanner formation, pymust resampled to the same pixels and real PLUS frames "
+                        "(speckle SNR and widths, lumen contrast, posterior enhancement); --figure draws all three")
+    v.add_argument("--real-frames", default=None,
+                   help="real B-mode frames for --display (default: the PLUS spine-phantom sequence in the shared data)")
     v.set_defaults(func=run_validate)
 
 
@@ -91,7 +102,14 @@ def run_image(args: argparse.Namespace) -> int:
     phantom = get_phantom(args.phantom)
     if args.gain_db is not None:
         _args.check_value("--gain-db", args.gain_db, _args.gain_db)
-    preset = get_preset(args.preset or default_preset_name(phantom.kind), args.gain_db)
+    preset_name = args.preset or default_preset_name(phantom.kind)
+    if args.domain_seed is not None:
+        _args.check_value("--domain-seed", args.domain_seed, _args.seed)
+        if get_preset(preset_name).scanner is None:
+            raise SonographerError(f"--domain-seed needs a scanner preset (scanner_vascular, scanner_exvivo), "
+                                   f"got --preset {preset_name}")
+        preset_name = f"{preset_name}_domain_{args.domain_seed}"
+    preset = get_preset(preset_name, args.gain_db)
     if not (2 <= args.rows <= MAX_IMAGE_PIXELS and 2 <= args.cols <= MAX_IMAGE_PIXELS):
         raise SonographerError(f"--rows and --cols must be in [2, {MAX_IMAGE_PIXELS}], got {args.rows} x {args.cols}")
     _args.check_memory(_args.IMAGE_WORK_BYTES_PER_PIXEL * args.rows * args.cols,
@@ -116,7 +134,8 @@ def run_image(args: argparse.Namespace) -> int:
     atomic_write_bytes(out, png.tobytes())
     report = {"command": "image", "phantom": phantom.name, "preset": preset.name, "gain_db": preset.gain_db,
               "pose_mm_deg": list(args.pose), "contact_force_N": args.force, "rows": args.rows,
-              "cols": args.cols, "seed": args.seed, "image_ms": elapsed_ms, "mean_grey": float(image.mean()),
+              "cols": args.cols, "seed": args.seed, "domain_seed": args.domain_seed,
+              "formation": "legacy" if preset.scanner is None else "scanner", "image_ms": elapsed_ms, "mean_grey": float(image.mean()),
               "out": str(out)}
     if args.report:
         write_json_report(args.report, report)
@@ -209,6 +228,9 @@ def run_bench(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     slicer.slice(oblique, geometry)
     oblique_ms = (time.perf_counter() - t0) * 1e3 / n
+    from sonographer.imaging.scanner import time_scanner_images
+
+    scanner_times = {n: time_scanner_images(n, n, images=min(args.images, 60)) for n in (128, 256)}
     speckle = {name: speckle_at_focus(name) for name in tqdm(("vascular", "exvivo"), desc="speckle",
                                                               file=sys.stderr, leave=False)}
     report = {
@@ -217,6 +239,10 @@ def run_bench(args: argparse.Namespace) -> int:
         "live_image_ms_p90": float(np.percentile(times, 90)),
         "live_image_cpu_ms": statistics.median(cpu),
         "live_image_shape": [sim.geometry.rows, sim.geometry.cols],
+        "live_image_ms_128": scanner_times[128]["wall_ms"],
+        "live_image_ms_256": scanner_times[256]["wall_ms"],
+        "live_image_cpu_ms_128": scanner_times[128]["cpu_ms"],
+        "live_image_cpu_ms_256": scanner_times[256]["cpu_ms"],
         "slice_ms_per_image": slice_ms,
         "slice_cpu_ms_per_image": slice_cpu_ms,
         "slice_ms_per_image_oblique": oblique_ms,
@@ -227,13 +253,15 @@ def run_bench(args: argparse.Namespace) -> int:
         "speckle_fwhm_axial_mm": speckle["vascular"]["speckle_fwhm_axial_mm"],
         "speckle_fwhm_lateral_mm": speckle["vascular"]["speckle_fwhm_lateral_mm"],
         "speckle_by_preset": speckle,
-        "targets": {"live_image_ms": 20.0, "slice_ms_per_image": 2.0, "speckle_snr": [1.81, 2.01],
+        "targets": {"live_image_ms": 20.0, "live_image_ms_128": 3.0, "live_image_ms_256": 8.0, "slice_ms_per_image": 2.0, "speckle_snr": [1.81, 2.01],
                     "speckle_fwhm_relative_error": 0.25},
         "load_average_1min": os.getloadavg()[0],
         "cpu_count": os.cpu_count(),
     }
     print(f"live 256 x 256 image: {live_ms:.1f} ms median wall, {report['live_image_cpu_ms']:.1f} ms CPU "
           "(target <= 20)")
+    print(f"scanner formation, all effects: 128 x 128 {report['live_image_ms_128']:.1f} ms (target <= 3), "
+          f"256 x 256 {report['live_image_ms_256']:.1f} ms (target <= 8) median wall")
     print(f"slicing: {slice_ms:.2f} ms per image vertical planes ({slice_cpu_ms:.2f} ms CPU), {oblique_ms:.2f} ms "
           f"oblique (target <= 2)")
     for name, s in speckle.items():
@@ -263,6 +291,8 @@ def run_validate(args: argparse.Namespace) -> int:
     report_path = check_output_path(args.report, suffixes=(".json",), flag="--report")
     if args.figure:
         check_output_path(args.figure, [report_path], suffixes=(".png",), flag="--figure")
+    if args.display:
+        return _run_validate_display(args, report_path)
     config = val.ValidationConfig(scatterers_per_cell=args.scatterers_per_cell,
                                   receive_f_number=args.receive_f_number, seed=args.seed)
     x, z = val.grid(config)
@@ -321,5 +351,93 @@ def _validation_figure(path, x, z, ours, theirs) -> None:
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _run_validate_display(args: argparse.Namespace, report_path) -> int:
+    """``validate-imaging --display``: ours, pymust and real frames at the display size."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from sonographer.errors import DataError
+    from sonographer.imaging import display_validation as dv
+    from sonographer.reporting import write_json_report
+
+    real_path = Path(args.real_frames) if args.real_frames else _default_real_frames()
+    if not real_path.is_file():
+        raise DataError(f"real frames {real_path} not found; pass --real-frames FILE (.mha / .nrrd B-mode frames)")
+    config = dv.DisplayValidationConfig(scatterers_per_cell=args.scatterers_per_cell,
+                                        receive_f_number=args.receive_f_number, seed=args.seed)
+    _, _, x, z = dv.display_window(config)
+    ours_env, ours_stack = dv.run_ours_display(config)
+    per_seed = [dv.measure_display(e, x, z) for e in ours_stack]
+    ours = {k: float(np.mean([m[k] for m in per_seed])) for k in per_seed[0]}
+    real, real_env = dv.real_frames_statistics(real_path, config.real_dynamic_range_db)
+    print(f"ours: {ours}", file=sys.stderr)
+    print("running pymust (minutes) ...", file=sys.stderr)
+    theirs_env, theirs_s, n_scatterers = dv.run_pymust_display(config, progress=lambda m: print(m, file=sys.stderr))
+    theirs = dv.measure_display(theirs_env, x, z)
+    comparison = dv.compare_display(ours, theirs)
+    report = {"command": "validate-imaging --display",
+              "config": {k: getattr(config, k) for k in dv.DisplayValidationConfig.__dataclass_fields__},
+              "ours": ours, "ours_seeds": len(per_seed), "pymust": theirs, "pymust_scatterers": n_scatterers,
+              "pymust_seconds": theirs_s, "real": real, "real_frames": str(real_path),
+              "ours_homogeneous": dv.ours_homogeneous_statistics(), "comparison": comparison,
+              "all_within_targets": all(v["within_tolerance"] for v in comparison.values())}
+    if args.figure:
+        _display_figure(args.figure, x, z, ours_env, theirs_env, real_env)
+        report["figure"] = args.figure
+    write_json_report(report_path, report)
+    for key, v in comparison.items():
+        d = v.get("relative_difference")
+        print(f"{key}: ours {v['ours']:.3f}, pymust {v['pymust']:.3f} "
+              + (f"({100 * d:+.0f} %)" if d is not None else f"({v['difference_db']:+.1f} dB)"))
+    print(f"real frames: SNR {real['speckle_snr']:.2f}, FWHM axial {real['speckle_fwhm_axial_mm']:.2f} mm, "
+          f"lateral {real['speckle_fwhm_lateral_mm']:.2f} mm at the display pixel size")
+    print(f"report: {report_path}")
+    return 0
+
+
+def _default_real_frames():
+    from pathlib import Path
+
+    import os
+
+    here = Path(__file__).resolve()
+    candidates = [Path(os.environ["SONOGRAPHER_SHARED_DATA"])] if os.environ.get("SONOGRAPHER_SHARED_DATA") else []
+    candidates += [p / "shared" / "data" for p in here.parents]
+    for c in candidates:
+        f = c / "plus" / "SpinePhantomFreehand.igs.mha"
+        if f.is_file():
+            return f
+    return Path("SpinePhantomFreehand.igs.mha")
+
+
+def _display_figure(path, x, z, ours, theirs, real) -> None:
+    """Side by side: ours, pymust and the real window, each at the display pixel size, dB re its median."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from sonographer.reporting import atomic_write_bytes
+
+    fig, axes = plt.subplots(1, 3, figsize=(9, 3.6))
+    extent = [x[0] * 1e3, x[-1] * 1e3, z[-1] * 1e3, z[0] * 1e3]
+    rz, rx = real.shape[0] * 0.050 / 128 * 1e3, real.shape[1] * 0.0375 / 128 * 1e3
+    for ax, env, title, ext in ((axes[0], ours, "scanner formation", extent), (axes[1], theirs, "pymust (SIMUS)", extent),
+                                (axes[2], real, "real (PLUS spine phantom)", [0, rx, rz, 0])):
+        db = 20 * np.log10(env / np.median(env) + 1e-9)
+        ax.imshow(db, cmap="gray", vmin=-30, vmax=10, extent=ext, aspect="equal", interpolation="nearest")
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("x (mm)")
+    axes[0].set_ylabel("depth (mm)")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())

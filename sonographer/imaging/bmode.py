@@ -205,7 +205,9 @@ class BModeSimulator:
 
     Args:
         phantom: a :class:`Phantom` or a built-in phantom name.
-        preset: a :class:`Preset` or a preset name ("vascular", "exvivo").
+        preset: a :class:`Preset` or a preset name ("vascular", "exvivo"); a preset with scanner
+            settings (``scanner_vascular``, ...) is imaged by :mod:`sonographer.imaging.scanner` instead
+            (``image`` and ``envelope2`` delegate to it; the legacy model runs otherwise).
         geometry: the image geometry; default ``preset.geometry(256, 256)``.
         seed: mixed into the phantom's scatterer seed (same seed, same images).
         gain_db: overrides the preset's gain.
@@ -238,6 +240,11 @@ class BModeSimulator:
         self._shifts = np.array([0, self._shift_y, self._shift_z])
         self._tissue_tables()
         self._precompute_geometry()
+        self._formation = None
+        if self.preset.scanner is not None:   # opt-in scanner formation (sonographer.imaging.scanner)
+            from sonographer.imaging.scanner import ScannerFormation
+
+            self._formation = ScannerFormation(self)
 
     # ------------------------------------------------------------------------------ precomputation
     def _tile_for(self, beam: tuple[float, float, float]) -> np.ndarray:
@@ -368,6 +375,8 @@ class BModeSimulator:
 
     def envelope2(self, X_PhI: np.ndarray, contact_force_N: float = 5.0) -> np.ndarray:
         """Squared envelope (intensity), float32 (rows, cols); see :meth:`envelope`."""
+        if self._formation is not None:
+            return self._formation.envelope2(X_PhI, contact_force_N)
         X = self.check_pose(X_PhI)
         cfg = self.config
         ey, ez = X[:3, 1], X[:3, 2]
@@ -517,6 +526,8 @@ class BModeSimulator:
 
     def image(self, X_PhI: np.ndarray, contact_force_N: float = 5.0) -> np.ndarray:
         """B-mode image, uint8 (rows, cols), for probe pose ``X_PhI`` (4, 4, metres) and contact force (N)."""
+        if self._formation is not None:
+            return self._formation.image(X_PhI, contact_force_N)
         return self.compress_intensity(self.envelope2(X_PhI, contact_force_N))
 
     def compress_intensity(self, envelope2: np.ndarray, gain_db: float | None = None) -> np.ndarray:

@@ -14,6 +14,12 @@ Resolution model (all FWHM of the two-way amplitude point-spread function, metre
   ``FWHM(z) = FWHM_f * sqrt(1 + ((z - z_f) / z_R)^2)``;
 - elevation: the same law for the fixed elevation lens (``F#_e = elevation focus / elevation
   aperture``).
+
+Scanner presets (``scanner_vascular``, ``scanner_exvivo``; :func:`list_presets` with
+``include_scanner=True``) carry :class:`~sonographer.imaging.scanner_settings.ScannerSettings` and are
+imaged by the scanner formation (:mod:`sonographer.imaging.scanner`); ``<scanner preset>_domain_<seed>``
+draws one from the domain vocabulary (:mod:`sonographer.imaging.domains`).  The two legacy presets keep
+``scanner=None`` and the legacy formation.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import numpy as np
 
 from sonographer.errors import SonographerError
 from sonographer.geometry import ImageGeometry
+from sonographer.imaging.scanner_settings import ScannerSettings
 
 FWHM_PER_SIGMA = 2.0 * np.sqrt(2.0 * np.log(2.0))
 """FWHM of a Gaussian in units of its standard deviation (2.3548)."""
@@ -55,6 +62,7 @@ class Preset:
             ``(a / (pi x))^p`` with ``a = lambda F#``: 0 none (default: a focused two-way beam's
             tails, p = 4, are 50 dB down 3 mm away, below the display floor), 2 for a plane-wave
             transmit (the one-way receive beam's sinc^2 tails; used to compare with pymust).
+        scanner: settings of the scanner formation, or None for the legacy formation (default).
     """
 
     name: str
@@ -73,6 +81,7 @@ class Preset:
     tgc_db_cm_mhz: float = 0.5
     reference_db: float = 26.0
     sidelobe_power: int = 0
+    scanner: ScannerSettings | None = None
 
     @property
     def wavelength_m(self) -> float:
@@ -114,21 +123,41 @@ _PRESETS = {
 }
 
 
-def list_presets() -> list[str]:
-    """Names of the built-in presets."""
-    return list(_PRESETS)
+_SCANNER_PRESETS = {
+    # The paper's two settings imaged as a scanner forms them; a single transmit focus with a depth of
+    # field about twice 7 lambda F#^2, so the lateral beam visibly widens away from the focus.
+    "scanner_vascular": Preset("scanner_vascular", depth_m=0.050, center_frequency_hz=7.6e6, focus_m=0.031,
+                               lateral_rayleigh_m=0.012, scanner=ScannerSettings()),
+    "scanner_exvivo": Preset("scanner_exvivo", depth_m=0.055, center_frequency_hz=5.7e6, focus_m=0.050,
+                             elevation_focus_m=0.025, tgc_db_cm_mhz=0.55, lateral_rayleigh_m=0.015,
+                             scanner=ScannerSettings()),
+}
+
+
+def list_presets(include_scanner: bool = False) -> list[str]:
+    """Names of the built-in presets; ``include_scanner`` adds the scanner-formation presets."""
+    return list(_PRESETS) + (list(_SCANNER_PRESETS) if include_scanner else [])
 
 
 def get_preset(name: str | Preset, gain_db: float | None = None) -> Preset:
     """Returns the preset ``name`` (or ``name`` itself if it is a Preset), optionally with another gain.
 
-    An unknown name raises :class:`SonographerError` listing the known presets.
+    Also accepts the scanner presets and ``<scanner preset>_domain_<seed>`` (a drawn domain).  An
+    unknown name raises :class:`SonographerError` listing the known presets.
     """
     if isinstance(name, Preset):
         return name.with_gain(gain_db)
-    if name not in _PRESETS:
-        raise SonographerError(f"unknown preset {name!r}; known presets: {', '.join(_PRESETS)}")
-    return _PRESETS[name].with_gain(gain_db)
+    if name in _PRESETS:
+        return _PRESETS[name].with_gain(gain_db)
+    if name in _SCANNER_PRESETS:
+        return _SCANNER_PRESETS[name].with_gain(gain_db)
+    from sonographer.imaging.domains import draw_domain, parse_domain_name
+
+    parsed = parse_domain_name(name)
+    if parsed is not None and parsed[0] in _SCANNER_PRESETS:
+        return draw_domain(_SCANNER_PRESETS[parsed[0]], parsed[1]).with_gain(gain_db)
+    raise SonographerError(f"unknown preset {name!r}; known presets: {', '.join(list_presets(True))}, and "
+                           "<scanner preset>_domain_<seed>")
 
 
 def default_preset_name(phantom_kind: str) -> str:
