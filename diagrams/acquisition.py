@@ -34,6 +34,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from sonographer.errors import SonographerError
 from sonographer.geometry import PROBE_WIDTH_M, ImageGeometry, probe_pose_from_vector
+from sonographer.planning.callback_timing import TimedCallbacks
 from sonographer.planning.coarse import check_image_shape, model_input_size, slice_geometry
 from sonographer.planning.motion import make_sweep_plan
 from sonographer.planning.scan_path import (ScanPath, check_region_on_surface, check_region_reachable,
@@ -99,9 +100,50 @@ class AcquisitionHandles:
     tilt_prior: Any = None
 
 
+class _TimedSupervisor(FineSearchSupervisor):
+    """The supervisor with its event and output callbacks charged to an optional ``CallbackTimer`` as
+    "supervisor" (the callbacks are the base class's, unchanged)."""
+
+    def __init__(self, *args, **kwargs):
+        self._callbacks = TimedCallbacks("supervisor")
+        super().__init__(*args, **kwargs)
+
+    def set_callback_timer(self, timer) -> None:
+        """Charge the supervisor's callbacks to ``timer``; None: untimed."""
+        self._callbacks.timer = timer
+
+    def _take_sample(self, context, discrete_state):
+        return self._callbacks.wrap(super()._take_sample)(context, discrete_state)
+
+    def _commit(self, context, state):
+        return self._callbacks.wrap(super()._commit)(context, state)
+
+    def _calc_pose(self, context, output) -> None:
+        self._callbacks.wrap(super()._calc_pose)(context, output)
+
+    def _calc_force(self, context, output) -> None:
+        self._callbacks.wrap(super()._calc_force)(context, output)
+
+    def _calc_record(self, context, output) -> None:
+        self._callbacks.wrap(super()._calc_record)(context, output)
+
+
+def timed_systems(diagram, h: "AcquisitionHandles") -> list:
+    """The systems of an acquisition diagram that take a ``CallbackTimer`` (``set_callback_timer``):
+    the live-image synthesizer inside the station, the recorders, the planner, the reward and the
+    supervisor."""
+    systems = [h.recorder, h.planner, diagram.GetSubsystemByName("reward"), h.supervisor]
+    if h.video is not None:
+        systems.append(h.video)
+    if h.station.HasSubsystemNamed("us_image_synthesizer"):
+        systems.append(h.station.GetSubsystemByName("us_image_synthesizer"))
+    return [s for s in systems if hasattr(s, "set_callback_timer")]
+
+
 def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | None = None,
                            video_period_s: float | None = 0.1,
-                           progress: bool | Callable[[int, int], None] = False):
+                           progress: bool | Callable[[int, int], None] = False,
+                           on_demand_imaging: bool = True):
     """Builds the acquisition Diagram.
 
     Args:
@@ -114,6 +156,10 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
         video_period_s: record every live image at this period for the B-mode video (None: no video).
         progress: the coarse planner's progress: True for its own tqdm bar, or a callback
             ``(batches done, batches in all)`` called after every scored batch (a runner's bar).
+        on_demand_imaging: make each tick's live image only when a system reads it (the recorders, the
+            reward), not at every imaging tick (``UsImageSynthesizer.set_on_demand``): the same images
+            and results, fewer of them made (none while the coarse plan is computed or the probe
+            travels between search poses); False: every tick, as the station alone does.
 
     Returns:
         ``(diagram, AcquisitionHandles)``.
@@ -136,6 +182,8 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
     builder = DiagramBuilder()
     station, st = MakeAcquisitionStation(scenario, meshcat, return_handles=True)
     builder.AddNamedSystem("station", station)
+    if on_demand_imaging and station.HasSubsystemNamed("us_image_synthesizer"):
+        station.GetSubsystemByName("us_image_synthesizer").set_on_demand(True)
     X_WPh = st.X_WPh
     path_W = plan_sweep_path(scenario, phantom, X_WPh)
     if X_WI_start is None:
@@ -161,7 +209,7 @@ def MakeAcquisitionDiagram(scenario: Scenario, scorer, meshcat=None, X_WI_start:
         scorer.score, slice_geometry(scorer.image_shape, preset.depth_m), scenario.planner, compounding,
         progress=progress, input_size=model_input_size(scorer), tilt_prior=tilt_prior))
     reward = builder.AddNamedSystem("reward", RewardSystem(scorer))
-    supervisor = builder.AddNamedSystem("supervisor", FineSearchSupervisor(
+    supervisor = builder.AddNamedSystem("supervisor", _TimedSupervisor(
         sweep_plan, scenario.fine_search, force, scan.hover_mm * 1e-3, contact_speed_m_s=contact_speed,
         n_candidates=scenario.planner.candidates, tilt_prior=tilt_prior))
 

@@ -21,6 +21,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from sonographer.errors import DataError
 from sonographer.geometry import ImageGeometry
+from sonographer.planning.callback_timing import TimedCallbacks
 from sonographer.planning.coarse import CoarseResult, coarse_plan_volume
 from sonographer.planning.config import CoarsePlannerConfig
 from sonographer.planning.tilt_prior import TiltPrior
@@ -99,7 +100,8 @@ class CoarsePlannerSystem(LeafSystem):
             pixel_spacing_m=np.ones(2))))
         self.DeclareVectorInputPort("plan_request", 1)
         self._outcome = self.DeclareAbstractState(AbstractValue.Make(PlanOutcome()))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, COMMIT_DELAY_S, self._update)
+        self._callbacks = TimedCallbacks("planner")
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, COMMIT_DELAY_S, self._callbacks.wrap(self._update))
         # A failed plan is stored by the update and raised by this publish right after it, so the context
         # keeps the error when the simulation stops.
         self.DeclarePeriodicPublishEvent(period_s, COMMIT_DELAY_S, self._raise_error)
@@ -115,6 +117,11 @@ class CoarsePlannerSystem(LeafSystem):
                                        lambda c, o: o.set_value(self._get(c).result),
                                        prerequisites_of_calc=ticket)
 
+    def set_callback_timer(self, timer) -> None:
+        """Charge the planning to ``timer`` (a ``CallbackTimer``): "compounding" and "planner" (slicing,
+        scoring, smoothing); None: untimed."""
+        self._callbacks.timer = timer
+
     def _get(self, context) -> PlanOutcome:
         return context.get_abstract_state(int(self._outcome)).get_value()
 
@@ -129,6 +136,8 @@ class CoarsePlannerSystem(LeafSystem):
                 sequence, self._score, self._geometry, self._planner, self._compounding, self._progress,
                 self._input_size, self._tilt_prior)
             outcome = PlanOutcome(volume=volume, result=result, compound_s=compound_s)
+            if self._callbacks.timer is not None:  # the compounding is its own part; the rest is the plan
+                self._callbacks.timer.add("compounding", compound_s)
         except DataError as error:
             outcome = PlanOutcome(error=str(error), exception=error)
         state.get_mutable_abstract_state(int(self._outcome)).set_value(outcome)

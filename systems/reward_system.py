@@ -13,6 +13,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from sonographer.models.scoring import RewardScorer
+from sonographer.planning.callback_timing import TimedCallbacks
 
 
 class RewardSystem(LeafSystem):
@@ -37,8 +38,13 @@ class RewardSystem(LeafSystem):
         self._scorer = scorer if isinstance(scorer, RewardScorer) else RewardScorer.from_checkpoint(scorer)
         rows, cols = self._scorer.image_shape
         self._image = self.DeclareAbstractInputPort("bmode_image", AbstractValue.Make(np.zeros((rows, cols), np.uint8)))
-        self.DeclareVectorOutputPort("reward", 1, self._calc_reward,
+        self._callbacks = TimedCallbacks("reward")
+        self.DeclareVectorOutputPort("reward", 1, self._callbacks.wrap(self._calc_reward),
                                      prerequisites_of_calc={self._image.ticket()})
+
+    def set_callback_timer(self, timer) -> None:
+        """Charge the reward evaluations to ``timer`` (a ``CallbackTimer``) as "reward"; None: untimed."""
+        self._callbacks.timer = timer
 
     @property
     def scorer(self) -> RewardScorer:

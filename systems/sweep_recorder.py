@@ -18,6 +18,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from sonographer.planning.append_log import AppendLog
+from sonographer.planning.callback_timing import TimedCallbacks
 from sonographer.systems.event_timing import COMMIT_DELAY_S
 from sonographer.tracked.sequence import TrackedSequence
 
@@ -86,13 +87,18 @@ class SweepRecorder(LeafSystem):
         self.DeclareVectorInputPort("record", 1)
         self._sample = self.DeclareDiscreteState(np.full(_SAMPLE_SIZE, np.nan))
         self._frames = self.DeclareAbstractState(AbstractValue.Make(AppendLog()))
-        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._take_sample)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, COMMIT_DELAY_S, self._commit)
+        self._callbacks = TimedCallbacks("recorder")
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._callbacks.wrap(self._take_sample))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, COMMIT_DELAY_S, self._callbacks.wrap(self._commit))
         frames_ticket = {self.abstract_state_ticket(self._frames)}
         self.DeclareAbstractOutputPort("sequence", lambda: AbstractValue.Make(_empty_sequence(self._spacing)),
                                        self._calc_sequence, prerequisites_of_calc=frames_ticket)
         self.DeclareVectorOutputPort("n_frames", 1, lambda c, o: o.SetAtIndex(0, float(len(self._log(c)))),
                                      prerequisites_of_calc=frames_ticket)
+
+    def set_callback_timer(self, timer) -> None:
+        """Charge this system's callbacks to ``timer`` (a ``CallbackTimer``) as "recorder"; None: untimed."""
+        self._callbacks.timer = timer
 
     def _log(self, context) -> AppendLog:
         return context.get_abstract_state(int(self._frames)).get_value()

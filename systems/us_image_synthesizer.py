@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,21 @@ from sonographer.geometry import ImageGeometry
 from sonographer.imaging.bmode import BModeConfig, BModeSimulator
 from sonographer.imaging.phantoms import Phantom
 from sonographer.imaging.presets import Preset
+from sonographer.planning.callback_timing import TimedCallbacks
+
+
+@dataclass(frozen=True, eq=False)
+class LiveFrame:
+    """One tick's sample: probe pose ``X_WI`` (4, 4, metres) and contact force (N), the image-to-world
+    pose ``X_WImage`` (4, 4) and the image (uint8 (rows, cols); None until made, on demand)."""
+
+    X_WI: np.ndarray
+    force_N: float
+    X_WImage: np.ndarray
+    image: np.ndarray | None
+
+    def __deepcopy__(self, memo: dict) -> "LiveFrame":
+        return self  # never changed once made: copies share it
 
 
 class UsImageSynthesizer(LeafSystem):
@@ -37,7 +53,11 @@ class UsImageSynthesizer(LeafSystem):
     - ``X_WImage``: abstract np.ndarray (4, 4), pixel (col, row, 0, 1) -> W, metres, of that image.
 
     The image is held in abstract state and refreshed by a periodic unrestricted update (50 Hz by
-    default, and at initialization), so downstream systems see a zero-order-hold image stream.  A
+    default, and at initialization), so downstream systems see a zero-order-hold image stream.  With
+    :meth:`set_on_demand` the update only samples the pose and force of its tick and the image of that
+    sample is made when ``bmode_image`` is first evaluated after it (Drake caches it until the next
+    tick): the same images, but none for ticks nobody reads (waiting for the coarse plan, moving
+    between search poses); ``n_images`` then counts the images made.  A
     pose off the phantom (approach, retract) gives the no-contact image (noise only) instead of an
     error.  Optionally the image is drawn in Meshcat as a textured quad on the probe's image plane
     (every ``display_period_s``) and every image is appended to an mp4 video (OpenCV ``mp4v``);
@@ -78,16 +98,18 @@ class UsImageSynthesizer(LeafSystem):
         self._blank = blank
         self.DeclareAbstractInputPort("X_WI", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorInputPort("contact_force", 1)
-        self._image_state = self.DeclareAbstractState(AbstractValue.Make(blank.copy()))
-        self._pose_state = self.DeclareAbstractState(AbstractValue.Make(np.eye(4)))
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
+        self._on_demand = False
+        self._callbacks = TimedCallbacks("imaging")
+        self._frame_state = self.DeclareAbstractState(AbstractValue.Make(
+            LiveFrame(X_WI=np.eye(4), force_N=0.0, X_WImage=np.eye(4), image=blank.copy())))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._callbacks.wrap(self._update))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._callbacks.wrap(self._update))
+        ticket = {self.abstract_state_ticket(self._frame_state)}
         self.DeclareAbstractOutputPort(
-            "bmode_image", lambda: AbstractValue.Make(blank.copy()), self._calc_image,
-            prerequisites_of_calc={self.abstract_state_ticket(self._image_state)})
+            "bmode_image", lambda: AbstractValue.Make(blank.copy()), self._callbacks.wrap(self._calc_image),
+            prerequisites_of_calc=ticket)
         self.DeclareAbstractOutputPort(
-            "X_WImage", lambda: AbstractValue.Make(np.eye(4)), self._calc_pose,
-            prerequisites_of_calc={self.abstract_state_ticket(self._pose_state)})
+            "X_WImage", lambda: AbstractValue.Make(np.eye(4)), self._calc_pose, prerequisites_of_calc=ticket)
         self._meshcat = meshcat
         self._meshcat_path = meshcat_path
         self._display_period = float(display_period_s)
@@ -101,16 +123,27 @@ class UsImageSynthesizer(LeafSystem):
         """The pure B-mode model (phantom, preset, geometry)."""
         return self._sim
 
+    def set_on_demand(self, on_demand: bool = True) -> None:
+        """Make each tick's image only when ``bmode_image`` is evaluated (see the class docstring).
+
+        A video file or a Meshcat view needs every image, so with either the images stay eager."""
+        self._on_demand = bool(on_demand)
+
+    def set_callback_timer(self, timer) -> None:
+        """Charge this system's callbacks to ``timer`` (a ``CallbackTimer``) as "imaging"; None: untimed."""
+        self._callbacks.timer = timer
+
     # ---------------------------------------------------------------------------------- events
     def _update(self, context, state) -> None:
         X_WI = self.get_input_port(0).Eval(context)
         X_WI = X_WI.GetAsMatrix4() if isinstance(X_WI, RigidTransform) else np.asarray(X_WI, dtype=float)
         force = float(self.get_input_port(1).Eval(context)[0])
-        image = self.image_for(X_WI, force)
-        X_WImage = X_WI @ self._X_IImage
-        state.get_mutable_abstract_state(int(self._image_state)).set_value(image)
-        state.get_mutable_abstract_state(int(self._pose_state)).set_value(X_WImage)
-        self.n_images += 1
+        eager = not self._on_demand or self._video is not None or self._meshcat is not None
+        image = self._make_image(X_WI, force) if eager else None
+        frame = LiveFrame(X_WI=X_WI, force_N=force, X_WImage=X_WI @ self._X_IImage, image=image)
+        state.get_mutable_abstract_state(int(self._frame_state)).set_value(frame)
+        if image is None:
+            return
         if self._video is not None:
             import cv2
 
@@ -122,6 +155,10 @@ class UsImageSynthesizer(LeafSystem):
             self._last_display = t
             draw_image_plane(self._meshcat, self._meshcat_path, image, self._sim.geometry, X_WI)
 
+    def _make_image(self, X_WI: np.ndarray, contact_force_N: float) -> np.ndarray:
+        self.n_images += 1
+        return self.image_for(X_WI, contact_force_N)
+
     def image_for(self, X_WI: np.ndarray, contact_force_N: float) -> np.ndarray:
         """The image (uint8 (rows, cols)) for a world pose ``X_WI`` (4, 4); blank off the phantom."""
         X_PhI = self._X_PhW @ X_WI
@@ -132,10 +169,11 @@ class UsImageSynthesizer(LeafSystem):
             return self._blank.copy()
 
     def _calc_image(self, context, output) -> None:
-        output.set_value(context.get_abstract_state(int(self._image_state)).get_value())
+        frame: LiveFrame = context.get_abstract_state(int(self._frame_state)).get_value()
+        output.set_value(frame.image if frame.image is not None else self._make_image(frame.X_WI, frame.force_N))
 
     def _calc_pose(self, context, output) -> None:
-        output.set_value(context.get_abstract_state(int(self._pose_state)).get_value())
+        output.set_value(context.get_abstract_state(int(self._frame_state)).get_value().X_WImage)
 
     # ----------------------------------------------------------------------------------- video
     def _open_video(self, path: Path, period_s: float) -> None:

@@ -264,11 +264,15 @@ def run_bench_command(args) -> int:
             "frames": len(seq), "grid_size": volume.metadata["grid_size"], "read_s": read_s,
             "compound_s_runs": times, "compound_s_median": statistics.median(times), "compound_s_min": min(times),
             "paste_s_median": statistics.median(paste), "compound_cpu_s_median": statistics.median(cpu),
+            "frames_per_s": len(seq) / statistics.median(times),
+            "frames_per_cpu_s": len(seq) / statistics.median(cpu),   # the figure that a loaded machine skews less
+            "holes_filled": volume.metadata["holes_filled"],
             "identical_fraction_vs_plus": agreement.get("identical_fraction"),
             "within_2_fraction_vs_plus": agreement.get("within_tolerance_fraction"),
         }
         r = results[name]
-        print(f"{name}: {r['frames']} frames -> {r['grid_size']} voxels: compound median {r['compound_s_median']:.3f} s "
+        print(f"{name}: {r['frames']} frames -> {r['grid_size']} voxels: {r['frames_per_s']:.1f} frames/s ({r['frames_per_cpu_s']:.1f} per CPU s), "
+              f"compound median {r['compound_s_median']:.3f} s "
               f"(min {r['compound_s_min']:.3f} s, CPU {r['compound_cpu_s_median']:.3f} s, paste {r['paste_s_median']:.3f} s, "
               f"read {read_s:.3f} s); "
               f"vs PLUS: {100 * (r['identical_fraction_vs_plus'] or 0):.3f} % identical, "

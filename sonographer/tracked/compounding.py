@@ -244,6 +244,136 @@ def _maximum_linear(state: _State, values: np.ndarray, base_vox: np.ndarray, rx:
         state.stats["contributions"] += n - int(np.count_nonzero(low))
 
 
+SPLAT_THRESHOLD_PRODUCT = MIN_SPLAT_WEIGHT * FIXED_ONE - (FIXED_ONE >> 1)
+"""``fast_multiply(a, b) >= MIN_SPLAT_WEIGHT``  <=>  ``a * b >= SPLAT_THRESHOLD_PRODUCT`` (integers a, b >= 0)."""
+
+
+def _split_fixed(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Integer part (floor, int64) and fraction (0 .. 16383, int16) of fixed-point values."""
+    return x >> FIXED_BITS, (x & (FIXED_ONE - 1)).astype(np.int16)
+
+
+def _maximum_linear_frame(state: _State, plus_one: np.ndarray, A: np.ndarray, cols: range, rows: range,
+                          grid: tuple[int, int, int], block_pixels: int = 1 << 15) -> bool:
+    """Trilinear MAXIMUM of one frame: the fast path of the default settings (same voxels and values as
+    :func:`_maximum_linear`).
+
+    ``plus_one``: uint16 (rows, cols) pixel value + 1 over the clip rectangle, 0 for pixels that do not
+    contribute (outside the fan, below the rejection threshold); set to 0 in place where a pixel falls
+    outside the grid.  ``A`` (3, 4) int64 maps (col, row, 0, 1) to voxel coordinates in 1/16384.  The
+    same fixed-point arithmetic, organised so that the work per pixel is a few passes over small
+    integer arrays, in blocks of rows of about ``block_pixels`` pixels that stay in the CPU cache:
+
+    - the position is a row term plus a column term; each is split into an integer part and a fraction
+      (0 .. 16383), and a pixel's fraction is the sum of the two fractions less the carry (int16), so
+      base voxels and fractions come from outer sums of short vectors;
+    - the weight threshold is one integer product per corner (``SPLAT_THRESHOLD_PRODUCT``);
+    - consecutive pixels of a row with the same base voxel splat into the same 8 voxels, so each run's
+      per-corner maximum is taken first (doubling steps of ``np.maximum`` with shifted copies) and only
+      one nonzero value per run and corner is scattered (``np.maximum.at``).
+
+    Returns True (the frame is pasted); the per-pixel :func:`_maximum_linear` is the reference it is
+    tested against.
+    """
+    nx, ny, nz = grid
+    n_rows, n_cols = len(rows), len(cols)
+    r = np.arange(rows.start, rows.stop, dtype=np.int64)
+    c = np.arange(cols.start, cols.stop, dtype=np.int64)
+    R = A[:, 3, None] + r[None, :] * A[:, 1, None]          # (3, n_rows) fixed point
+    C = c[None, :] * A[:, 0, None]                            # (3, n_cols)
+    sizes = np.array([nx, ny, nz], dtype=np.int64)
+    upper = (sizes - 1) * FIXED_ONE
+    # The position is R[row] + C[col]: its extremes over the rectangle are sums of extremes.
+    partial = bool(np.any(R.min(axis=1) + C.min(axis=1) < 0) or np.any(R.max(axis=1) + C.max(axis=1) > upper))
+    Rh, Rl = _split_fixed(R)
+    Ch, Cl = _split_fixed(C)
+    strides = np.array([1, nx, nx * ny], dtype=np.int64)
+    index_type = np.int32 if state.max1.size < 2**31 else np.int64
+    row_base = (Rh * strides[:, None]).sum(axis=0).astype(index_type)
+    col_base = (Ch * strides[:, None]).sum(axis=0).astype(index_type)
+    corners = [((j >> 2) & 1, (j >> 1) & 1, j & 1) for j in range(7, -1, -1)]   # PLUS's order 7 .. 0
+    offsets = np.array([dx + dy * nx + dz * nx * ny for dx, dy, dz in corners], dtype=index_type)
+    # A run lies in one voxel cube, so it holds at most floor(sqrt(3) / step) + 1 pixels (step: the
+    # column step in voxels); ceil(log2(that)) doubling steps bring each run's maximum to its last pixel.
+    step = float(np.linalg.norm(A[:, 0])) / FIXED_ONE
+    longest = min(n_cols, int(np.floor(np.sqrt(3.0) / step)) + 1 if step > 0 else n_cols)
+    block_rows = max(1, min(n_rows, block_pixels // max(1, n_cols)))
+    m = block_rows * n_cols
+    frac = np.empty((3, m), dtype=np.int32)
+    rest = np.empty((3, m), dtype=np.int32)
+    s = np.empty((block_rows, n_cols), dtype=np.int16)
+    carry = np.empty((block_rows, n_cols), dtype=np.int16)
+    base2 = np.empty((block_rows, n_cols), dtype=index_type)
+    w_yz = np.empty((4, m), dtype=np.int32)
+    product = np.empty(m, dtype=np.int32)
+    passes = np.empty(m, dtype=bool)
+    keys = np.empty((len(corners), m), dtype=np.uint16)
+    carried = np.empty_like(keys)
+    same = np.empty(m, dtype=bool)
+    last = np.empty(m, dtype=bool)
+    targets, values = [], []
+    contributions = 0
+    for r0 in range(0, n_rows, block_rows):
+        nb = min(block_rows, n_rows - r0)
+        k = nb * n_cols
+        rb = slice(r0, r0 + nb)
+        b2 = base2[:nb]
+        np.add.outer(row_base[rb], col_base, out=b2)
+        sb, cb = s[:nb], carry[:nb]
+        inside = np.ones((nb, n_cols), dtype=bool) if partial else None
+        for d in range(3):
+            np.add.outer(Rl[d, rb], Cl[d], out=sb)          # int16: 0 .. 32766
+            np.right_shift(sb, FIXED_BITS, out=cb)
+            if strides[d] == 1:
+                b2 += cb
+            else:
+                b2 += cb.astype(index_type) * index_type(strides[d])
+            sb &= FIXED_ONE - 1
+            if partial:  # 0 <= position <= (n - 1) in 1/16384 along this axis
+                whole = np.add.outer(Rh[d, rb], Ch[d]) + cb
+                inside &= (whole >= 0) & ((whole < sizes[d] - 1) | ((whole == sizes[d] - 1) & (sb == 0)))
+            f = frac[d, :k]
+            f[:] = sb.ravel()
+            np.subtract(FIXED_ONE, f, out=rest[d, :k])
+        base = b2.ravel()
+        values_b = plus_one[rb].ravel()                      # a view: plus_one is contiguous
+        if partial:
+            outside = ~inside.ravel()
+            values_b[outside] = 0
+            base[outside] = 0                                # any voxel: nothing is added there
+        fx, fy, fz = frac[0, :k], frac[1, :k], frac[2, :k]
+        rx, ry, rz = rest[0, :k], rest[1, :k], rest[2, :k]
+        for i, (dy, dz) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):   # fast_multiply of y and z
+            w = w_yz[i, :k]
+            np.multiply(fy if dy else ry, fz if dz else rz, out=w)
+            w += FIXED_ONE >> 1
+            w >>= FIXED_BITS
+        kb = keys[:, :k]
+        for j, (dx, dy, dz) in enumerate(corners):
+            np.multiply(fx if dx else rx, w_yz[2 * dy + dz, :k], out=product[:k])
+            np.greater_equal(product[:k], SPLAT_THRESHOLD_PRODUCT, out=passes[:k])
+            np.multiply(values_b, passes[:k], out=kb[j])
+        contributions += int(np.count_nonzero(kb))
+        shift = 1
+        while shift < longest:
+            np.equal(base[shift:], base[:-shift], out=same[:k - shift])
+            np.multiply(kb[:, :-shift], same[:k - shift], out=carried[:, :k - shift])
+            np.maximum(kb[:, shift:], carried[:, :k - shift], out=kb[:, shift:])
+            shift *= 2
+        lb = last[:k]
+        np.not_equal(base[1:], base[:-1], out=lb[:-1])
+        lb[n_cols - 1::n_cols] = True
+        run_end = np.flatnonzero(lb)
+        run_max = kb[:, run_end]                              # (8, runs)
+        used = np.flatnonzero(run_max)
+        target = base[run_end][None, :] + offsets[:, None]
+        targets.append(target.ravel()[used])
+        values.append(run_max.ravel()[used])
+    np.maximum.at(state.max1, np.concatenate(targets), np.concatenate(values))
+    state.stats["contributions"] += contributions
+    return True
+
+
 def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: range, rows: range,
                  grid: tuple[int, int, int], config: CompoundingConfig, keep_pixels: np.ndarray | None = None) -> None:
     """Pastes one frame; ``A_fixed`` (3, 4) int64 maps (col, row, 0, 1) to voxel coordinates in 1/16384.
@@ -251,6 +381,18 @@ def _paste_frame(state: _State, frame: np.ndarray, A_fixed: np.ndarray, cols: ra
     ``keep_pixels``: flat indices (into the clip rectangle) of the pixels inside the fan, or None for all.
     """
     nx, ny, nz = grid
+    if config.interpolation == "linear" and config.compounding == "maximum":
+        plus_one = frame[rows.start:rows.stop, cols.start:cols.stop].astype(np.uint16) + 1
+        if keep_pixels is not None or config.pixel_rejection_threshold is not None:
+            use = np.zeros(plus_one.size, dtype=bool)
+            use[keep_pixels if keep_pixels is not None else slice(None)] = True
+            if config.pixel_rejection_threshold is not None:
+                values = frame[rows.start:rows.stop, cols.start:cols.stop].ravel()
+                use &= values >= config.pixel_rejection_threshold
+            plus_one.ravel()[~use] = 0
+        if _maximum_linear_frame(state, plus_one, A_fixed, cols, rows, grid):
+            state.stats["pixels_inside"] += int(np.count_nonzero(plus_one))   # 0 where outside the grid too
+            return
     c = np.arange(cols.start, cols.stop, dtype=np.int32)
     r = np.arange(rows.start, rows.stop, dtype=np.int32)
     # PLUS's fixed type is 32-bit; use 64-bit where a far-off frame or a huge grid could overflow it.
@@ -386,7 +528,8 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
                    count=np.zeros(n_vox if nearest_mean else 0, dtype=np.int32),
                    hit=np.zeros(n_vox, dtype=bool),
                    last=np.full(n_vox if config.compounding == "latest" else 0, -1, dtype=np.int64),
-                   max1=np.zeros(n_vox + 1 if linear_max else 0, dtype=np.uint16))
+                   # + a dump voxel and room for the upper neighbours of the last voxel (weight 0 there)
+                   max1=np.zeros(n_vox + 2 + nx + nx * ny if linear_max else 0, dtype=np.uint16))
     frames = range(len(seq_used))
     if progress:
         from tqdm import tqdm
@@ -400,8 +543,8 @@ def compound(seq: TrackedSequence, config: CompoundingConfig, progress: bool = F
         A[:, 3] = (X[:3, 3] - origin) / spacing
         _paste_frame(state, seq_used.frames[k], _fixed(A), col_range, row_range, grid, config, keep_pixels)
     if linear_max:
-        state.hit = state.max1[:-1] > 0
-        state.out = np.where(state.hit, state.max1[:-1] - 1, 0).astype(np.uint8)
+        state.hit = state.max1[:n_vox] > 0
+        state.out = np.where(state.hit, state.max1[:n_vox] - 1, 0).astype(np.uint8)
     paste_s = time.perf_counter() - start
     data = state.out.astype(np.uint8).reshape(nz, ny, nx)
     # PLUS's accumulation buffer is non-zero where a pixel was pasted, except that trilinear MAXIMUM
