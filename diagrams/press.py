@@ -22,7 +22,7 @@ from sonographer.systems.hybrid_controller import MONITOR_NAMES
 from sonographer.planning.trajectories import ProbeCommandPlan, make_press_plan
 from sonographer.systems.probe_command import ProbeCommandSource
 
-from .station import MakeAcquisitionStation, SetStationInitialConfiguration, SolveProbeIK
+from .station import MakeAcquisitionStation, SetStationInitialConfiguration, SolveProbeIK, phantom_pose_in_world
 
 
 @dataclass
@@ -92,6 +92,9 @@ class PressResult:
         p_WI: (N, 3) probe position, m; R_WI: (N, 3, 3); p_des: (N, 3); R_des: (N, 3, 3);
         f_des: (N,) desired force; stopped: (N,) 0/1; phase: (N,) phase index; q: (N, 7).
         plan: the command plan played.
+        v: (N, 7) joint velocities, rad/s; wrench: (N, 6) true contact wrench [torque N m; force N]
+        about Io in W; wrench_sensed: (N, 6) the wrench the controller sensed; force_sensed: (N,) sensed
+        force along z_I, N; status: (N, 5) ``controller_status``; monitor: (N, 6) ``safety_monitor``.
     """
 
     report: dict
@@ -107,6 +110,12 @@ class PressResult:
     phase: np.ndarray
     q: np.ndarray
     plan: ProbeCommandPlan
+    v: np.ndarray | None = None
+    wrench: np.ndarray | None = None
+    wrench_sensed: np.ndarray | None = None
+    force_sensed: np.ndarray | None = None
+    status: np.ndarray | None = None
+    monitor: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
 
 
@@ -142,10 +151,7 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
 
     phantom = get_phantom(scenario.phantom.name)
     validate_press_options(options, phantom.box_size_m, scenario.controller.max_speed_mm_s)
-    builder = DiagramBuilder()
-    station, handles = MakeAcquisitionStation(scenario, meshcat, return_handles=True)
-    builder.AddNamedSystem("station", station)
-    X_WPh = handles.X_WPh
+    X_WPh = phantom_pose_in_world(scenario)
     x0 = (options.x_mm - 0.5 * options.slide_mm) * 1e-3
     X_PhI = probe_pose_from_vector(x0, options.y_mm * 1e-3, 0.0, rz=np.radians(options.probe_yaw_deg))
     X_WI_surface = X_WPh @ X_PhI
@@ -153,10 +159,42 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
                            slide_m=options.slide_mm * 1e-3, slide_speed_m_s=options.slide_speed_mm_s * 1e-3,
                            slide_direction_W=X_WPh[:3, 0], depth_m=options.depth_mm * 1e-3,
                            contact_speed_m_s=scenario.controller.approach_speed_mm_s * 1e-3)
-    # reachability of the start, the press point and the slide end
+    result = RunPlan(scenario, plan, meshcat, progress=progress, log_period_s=log_period_s,
+                     stop_after_trip_s=stop_after_trip_s, realtime=realtime)
+    extra = result.extra
+    result.report = press_metrics(result, options, scenario, sim_time_s=extra["sim_time_s"],
+                                  wall_time_s=extra["wall_time_s"])
+    result.report["safety_monitor_periods"] = extra["safety_monitor_periods"]
+    # CPU time of this process: on a shared, loaded machine a fairer speed figure than wall time
+    cpu = extra["cpu_time_s"]
+    result.report["cpu_time_s"] = cpu
+    result.report["cpu_real_time_factor"] = extra["sim_time_s"] / cpu if cpu > 0 else None
+    return result
+
+
+def RunPlan(scenario: Scenario, plan: ProbeCommandPlan, meshcat=None, *, progress: bool = False,
+            log_period_s: float | None = None, stop_after_trip_s: float = 1.0, realtime: bool = False,
+            end_time_s: float | None = None) -> PressResult:
+    """Plays any probe command ``plan`` on the station from its first pose (the arm placed there by IK)
+    and returns the logs (``report`` empty; ``extra`` holds ``sim_time_s``, ``wall_time_s``,
+    ``cpu_time_s``, ``safety_monitor_periods`` and the diagram, simulator and station).
+
+    The run lasts until ``end_time_s`` (default: the plan's end + 0.3 s) or ``stop_after_trip_s`` after
+    a safety stop latches.  Every distinct pose of the plan is checked for reachability first.
+
+    Raises:
+        SonographerError: an unreachable pose of the plan.
+    """
+    builder = DiagramBuilder()
+    station, handles = MakeAcquisitionStation(scenario, meshcat, return_handles=True)
+    builder.AddNamedSystem("station", station)
+    # reachability of the start and of every distinct pose of the plan (a plan with many knots, e.g. a
+    # force excitation, repeats its poses)
     q0 = SolveProbeIK(handles.control_plant, plan.X_WI[0], what="start (hover) pose")
     q_prev = q0
     for k in range(1, len(plan.times_s)):
+        if np.array_equal(plan.X_WI[k], plan.X_WI[k - 1]):
+            continue
         q_prev = SolveProbeIK(handles.control_plant, plan.X_WI[k], q_seed=q_prev, what=f"{plan.phases[k - 1]} pose")
 
     source = builder.AddNamedSystem("probe_command", ProbeCommandSource(plan))
@@ -170,12 +208,16 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
     log_state = LogVectorOutput(station.GetOutputPort("iiwa_state"), builder, period)
     log_fdes = LogVectorOutput(source.GetOutputPort("contact_force_desired"), builder, period)
     log_phase = LogVectorOutput(source.GetOutputPort("phase"), builder, period)
+    log_sensed = LogVectorOutput(station.GetOutputPort("wrench_sensed"), builder, period)
+    log_force_sensed = LogVectorOutput(station.GetOutputPort("contact_force_sensed"), builder, period)
+    log_status = LogVectorOutput(station.GetOutputPort("controller_status"), builder, period)
+    log_monitor = LogVectorOutput(station.GetOutputPort("safety_monitor"), builder, period)
     diagram = builder.Build()
 
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     SetStationInitialConfiguration(station, station.GetMyMutableContextFromRoot(context), q0)
-    end = plan.end_time_s + 0.3
+    end = plan.end_time_s + 0.3 if end_time_s is None else float(end_time_s)
     station_context = station.GetMyContextFromRoot(context)
     stop_port = station.GetOutputPort("safety_stopped")
     bar = None
@@ -219,16 +261,14 @@ def RunPress(scenario: Scenario, options: PressOptions, meshcat=None, *, progres
     result = PressResult(report={}, t=t, force=data(log_force)[0], force_norm=np.linalg.norm(wrench[3:], axis=0),
                          p_WI=p_WI, R_WI=R_WI, p_des=X_des[:, :3, 3], R_des=X_des[:, :3, :3],
                          f_des=data(log_fdes)[0], stopped=data(log_stop)[0], phase=data(log_phase)[0],
-                         q=state[:7].T, plan=plan)
-    result.report = press_metrics(result, options, scenario, sim_time_s=end, wall_time_s=wall)
-    monitor = station.GetOutputPort("safety_monitor").Eval(station.GetMyContextFromRoot(context))
-    result.report["safety_monitor_periods"] = {name: int(count) for name, count in zip(MONITOR_NAMES, monitor)}
-    # CPU time of this process: on a shared, loaded machine a fairer speed figure than wall time
-    result.report["cpu_time_s"] = cpu
-    result.report["cpu_real_time_factor"] = end / cpu if cpu > 0 else None
-    result.extra["diagram"] = diagram
-    result.extra["simulator"] = simulator
-    result.extra["station"] = station
+                         q=state[:7].T, plan=plan, v=state[7:].T, wrench=wrench.T,
+                         wrench_sensed=data(log_sensed).T, force_sensed=data(log_force_sensed)[0],
+                         status=data(log_status).T, monitor=data(log_monitor).T)
+    monitor_counts = station.GetOutputPort("safety_monitor").Eval(station.GetMyContextFromRoot(context))
+    result.extra.update({
+        "sim_time_s": end, "wall_time_s": wall, "cpu_time_s": cpu,
+        "safety_monitor_periods": {name: int(count) for name, count in zip(MONITOR_NAMES, monitor_counts)},
+        "diagram": diagram, "simulator": simulator, "station": station, "handles": handles})
     return result
 
 
@@ -247,7 +287,8 @@ def press_metrics(r: PressResult, o: PressOptions, scenario: Scenario, sim_time_
     orthogonal to z_I and, while sliding, to the slide direction, over the settled window and the slide);
     ``tracking_error_mm`` (largest in-plane error incl. along the slide); ``tilt_error_deg`` (largest
     angle between measured and desired z_I over the same windows); slide force range; safety fields;
-    ``sim_time_s``, ``wall_time_s``, ``real_time_factor``.  :func:`RunPress` adds ``cpu_time_s``,
+    ``sensing_mode`` and ``mean_force_sensed_N``, ``std_force_sensed_N``, ``max_force_sensed_N`` (what the
+    controller saw; every other force figure is the true contact force); ``sim_time_s``, ``wall_time_s``, ``real_time_factor``.  :func:`RunPress` adds ``cpu_time_s``,
     ``cpu_real_time_factor`` and ``safety_monitor_periods`` (how many control periods each limiter of
     the safety monitor acted).
     """
@@ -318,4 +359,11 @@ def press_metrics(r: PressResult, o: PressOptions, scenario: Scenario, sim_time_
                    "real_time_factor": float(sim_time_s / wall_time_s) if wall_time_s > 0 else None,
                    "time_step_s": scenario.plant.time_step, "phantom": scenario.phantom.name,
                    "phantom_yaw_deg": scenario.phantom.yaw_deg, "depth_mm": o.depth_mm})
+    # the controller and the latch act on the sensed force; the figures above are the true force
+    report["sensing_mode"] = scenario.sensing.mode
+    if r.force_sensed is not None:
+        sensed = r.force_sensed
+        report["mean_force_sensed_N"] = float(np.mean(sensed[window])) if window.any() else None
+        report["std_force_sensed_N"] = float(np.std(sensed[window])) if window.any() else None
+        report["max_force_sensed_N"] = float(np.max(np.linalg.norm(r.wrench_sensed[:, 3:], axis=1)))
     return report

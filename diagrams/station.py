@@ -10,12 +10,14 @@
     - contact_force_desired   # (1,) N along z_I; 0 = pose (impedance) mode, > 0 = force mode
     output_ports:
     - X_WI                    # abstract RigidTransform: measured probe pose
-    - wrench_measured         # (6,) [torque N m; force N] on the probe, about Io, in W
-    - contact_force           # (1,) N along z_I, positive when pressing
+    - wrench_measured         # (6,) [torque N m; force N] on the probe, about Io, in W (the true contact wrench)
+    - contact_force           # (1,) N along z_I, positive when pressing (true)
     - iiwa_state              # (14,) [q; v]
     - safety_stopped          # (1,) 0/1, latched
     - controller_status       # (5,) see systems/hybrid_controller.py
     - safety_monitor          # (4,) periods each safety limiter acted (systems/hybrid_controller.py)
+    - wrench_sensed           # (6,) what the controller and safety monitor see (scenario.sensing)
+    - contact_force_sensed    # (1,) N along z_I as sensed
     - bmode_image             # only when scenario.imaging.enabled
     - X_WImage                # only when scenario.imaging.enabled
 
@@ -43,6 +45,7 @@ from sonographer.geometry import TABLE_TOP_Z, rot_z
 from sonographer.safety import SlowZone
 from sonographer.scenario import Scenario, validate_scenario
 from sonographer.sdf.models import add_package, phantom_sdf
+from sonographer.systems.force_sensing import ForceSensingSystem
 from sonographer.systems.hybrid_controller import HybridForceImpedanceController
 from sonographer.systems.probe_sensor import ProbeSensor
 
@@ -99,6 +102,7 @@ class StationHandles:
     sensor: ProbeSensor
     X_WPh: np.ndarray
     phantom: object
+    sensing: ForceSensingSystem | None = None
 
 
 def MakeAcquisitionStation(scenario: Scenario, meshcat=None, *, return_handles: bool = False):
@@ -147,7 +151,18 @@ def MakeAcquisitionStation(scenario: Scenario, meshcat=None, *, return_handles: 
     builder.Connect(plant.get_state_output_port(iiwa), controller.get_input_port(0))
     builder.Connect(plant.get_state_output_port(iiwa), sensor.GetInputPort("iiwa_state"))
     builder.Connect(plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
-    builder.Connect(sensor.GetOutputPort("wrench_measured"), controller.GetInputPort("wrench_measured"))
+    sensing = None
+    if scenario.sensing.mode == "ideal":  # the true wrench, bit-identical to a station without sensing models
+        wrench_sensed, force_sensed = sensor.GetOutputPort("wrench_measured"), sensor.GetOutputPort("contact_force")
+    else:
+        sensing = builder.AddNamedSystem("force_sensing", ForceSensingSystem(
+            control_plant, PROBE_FRAME, scenario.sensing, scenario.plant.time_step))
+        builder.Connect(sensor.GetOutputPort("wrench_measured"), sensing.GetInputPort("wrench_true"))
+        builder.Connect(plant.get_state_output_port(iiwa), sensing.GetInputPort("iiwa_state"))
+        wrench_sensed, force_sensed = sensing.GetOutputPort("wrench_sensed"), sensing.GetOutputPort(
+            "contact_force_sensed")
+    # the controller and its safety monitor (the latch included) act on the sensed wrench
+    builder.Connect(wrench_sensed, controller.GetInputPort("wrench_measured"))
     builder.Connect(controller.GetOutputPort("iiwa_torque"), plant.get_actuation_input_port(iiwa))
 
     builder.ExportInput(controller.GetInputPort("X_WI_desired"), "X_WI_desired")
@@ -159,6 +174,8 @@ def MakeAcquisitionStation(scenario: Scenario, meshcat=None, *, return_handles: 
     builder.ExportOutput(controller.GetOutputPort("safety_stopped"), "safety_stopped")
     builder.ExportOutput(controller.GetOutputPort("controller_status"), "controller_status")
     builder.ExportOutput(controller.GetOutputPort("safety_monitor"), "safety_monitor")
+    builder.ExportOutput(wrench_sensed, "wrench_sensed")
+    builder.ExportOutput(force_sensed, "contact_force_sensed")
 
     if scenario.imaging.enabled:
         _add_imaging(builder, scenario, phantom, X_WPh, sensor, meshcat)
@@ -175,7 +192,7 @@ def MakeAcquisitionStation(scenario: Scenario, meshcat=None, *, return_handles: 
     diagram = builder.Build()
     diagram.set_name("AcquisitionStation")
     if return_handles:
-        return diagram, StationHandles(plant, control_plant, controller, sensor, X_WPh, phantom)
+        return diagram, StationHandles(plant, control_plant, controller, sensor, X_WPh, phantom, sensing)
     return diagram
 
 

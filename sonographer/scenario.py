@@ -166,6 +166,52 @@ class VisualizationConfig:
 
 
 @dataclass
+class SensingConfig:
+    """How the controller and the safety monitor sense the contact wrench (systems/force_sensing.py).
+
+    Attributes:
+        mode: "ideal" (the contact wrench itself, as computed by the plant: no noise, no filter, no
+            delay beyond the plant's sampled output), "wrist_ft" (a wrist force/torque sensor: white
+            noise, a constant bias drawn once per run, a first-order low-pass) or "joint_torque" (the
+            external wrench estimated from the iiwa's joint-torque sensors as ``(J^T)^+ tau_ext``:
+            torque-sensor noise, model error of the payload mass and of the inertia, a first-order
+            low-pass, ``delay_periods`` periods of transport delay).
+        seed: seed of the noise and the bias (a run with the same seed senses the same values).
+        ft_force_noise_std_n, ft_torque_noise_std_nm: white noise of the wrist sensor per axis, N, N m.
+        ft_bias_std_n, ft_torque_bias_std_nm: standard deviation of the constant bias per axis (drawn
+            once from ``seed``, in the probe frame I), N, N m.
+        ft_bandwidth_hz: cutoff of the wrist sensor's first-order low-pass, Hz.
+        torque_noise_std_nm: white noise of each joint-torque sensor, N m.
+        payload_mass_error_kg: the robot model's probe mass minus the true one, kg (appears as a
+            vertical force ``error * g`` in the estimate).
+        inertia_error_fraction: relative error of the model's mass matrix (``fraction * M qdd`` leaks
+            into the external torque; ``qdd`` differenced from the last two velocity samples).
+        estimate_damping: damping of the least-squares inverse of ``J^T`` (units of J), 0 = plain
+            pseudo-inverse.
+        estimate_bandwidth_hz: cutoff of the first-order low-pass on the estimated wrench, Hz.
+        delay_periods: periods of transport delay of the estimate (controller periods; 0 = none).
+
+    The defaults of the joint-torque mode (0.1 N m noise, 10 g payload error, 2 % inertia error, 20 Hz
+    filter, 3 periods = 6 ms delay at 2 ms) are the documented defaults of docs/analysis.md, where the
+    5 N press with them is measured.  The allowed range of every field is in :data:`RANGES`.
+    """
+
+    mode: str = "ideal"
+    seed: int = 0
+    ft_force_noise_std_n: float = 0.05
+    ft_torque_noise_std_nm: float = 0.002
+    ft_bias_std_n: float = 0.1
+    ft_torque_bias_std_nm: float = 0.005
+    ft_bandwidth_hz: float = 100.0
+    torque_noise_std_nm: float = 0.1
+    payload_mass_error_kg: float = 0.01
+    inertia_error_fraction: float = 0.02
+    estimate_damping: float = 0.001
+    estimate_bandwidth_hz: float = 20.0
+    delay_periods: int = 3
+
+
+@dataclass
 class Scenario:
     """A complete station description (see module docstring).
 
@@ -180,6 +226,7 @@ class Scenario:
         scan: :class:`~sonographer.planning.config.ScanConfig` (the acquisition sweep).
         planner: :class:`~sonographer.planning.config.CoarsePlannerConfig` (coarse planner grid).
         fine_search: :class:`~sonographer.planning.config.FineSearchConfig` (live fine search).
+        sensing: :class:`SensingConfig` (how the contact wrench is sensed; default ideal).
     """
 
     random_seed: int = 0
@@ -192,6 +239,7 @@ class Scenario:
     scan: ScanConfig = field(default_factory=ScanConfig)
     planner: CoarsePlannerConfig = field(default_factory=CoarsePlannerConfig)
     fine_search: FineSearchConfig = field(default_factory=FineSearchConfig)
+    sensing: SensingConfig = field(default_factory=SensingConfig)
 
 
 _SOLVERS = ("sap",)
@@ -205,6 +253,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "plant.contact_model": _CONTACT_MODELS,
     "scan.interpolation": ("linear", "nearest"),
     "scan.compounding": ("mean", "maximum", "latest"),
+    "sensing.mode": ("ideal", "wrist_ft", "joint_torque"),
 }
 
 
@@ -322,6 +371,21 @@ RANGES: dict[str, Range] = {
     "fine_search.coarse_prior_weight": _r(0, 100),
     "fine_search.turn_margin": _r(0, 10),
     "fine_search.candidate_tilt_sigmas": _r(0, 10),
+    "sensing.seed": _r(0, 2**32 - 1),
+    "sensing.ft_force_noise_std_n": _r(0, 0.5, "N"),
+    "sensing.ft_torque_noise_std_nm": _r(0, 0.05, "N m"),
+    "sensing.ft_bias_std_n": _r(0, 0.3, "N", "the latch sees the sensed force: a bias (drawn within +-2 "
+                                "std) moves the true force at the trip by as much"),
+    "sensing.ft_torque_bias_std_nm": _r(0, 0.05, "N m"),
+    "sensing.ft_bandwidth_hz": _r(10, 1000, "Hz", "the filter's lag delays the latch"),
+    "sensing.torque_noise_std_nm": _r(0, 0.5, "N m"),
+    "sensing.payload_mass_error_kg": _r(-0.05, 0.05, "kg", "the latch sees the sensed force: the error "
+                                        "moves the true force at the trip by error * 9.81 N"),
+    "sensing.inertia_error_fraction": _r(0, 0.1),
+    "sensing.estimate_damping": _r(0, 0.01, "", "more damping biases the estimate"),
+    "sensing.estimate_bandwidth_hz": _r(10, 250, "Hz", "the filter's lag delays the latch; 250 Hz is the "
+                                        "Nyquist rate at 2 ms"),
+    "sensing.delay_periods": _r(0, 5, "periods", "the delay postpones the latch"),
 }
 """Allowed range of every numeric scenario field, keyed ``section.field`` (docs/station.md has the table).
 :func:`validate_scenario` refuses a value outside its range, a non-finite one, or one of the wrong type."""
@@ -398,7 +462,7 @@ def _check_raw_type(name: str, annotation: Any, value: Any, path: Path) -> None:
 _SECTION_TYPES = {"plant": PlantConfig, "phantom": PhantomPlacement, "probe_mount": ProbeMount,
                   "controller": ControllerConfig, "imaging": ImagingConfig,
                   "visualization": VisualizationConfig, "scan": ScanConfig, "planner": CoarsePlannerConfig,
-                  "fine_search": FineSearchConfig}
+                  "fine_search": FineSearchConfig, "sensing": SensingConfig}
 
 
 def _is_number(value: Any) -> bool:

@@ -45,6 +45,10 @@ def register(subparsers) -> None:
                     "and save a JSON report.")
     _add_press_arguments(parser)
     parser.add_argument("--report", default=None, help="write the JSON report here")
+    parser.add_argument("--log", default=None, metavar="FILE.npz",
+                        help="write the run's signals (joint state, probe pose and command, true and sensed wrench, "
+                             "desired force, phase, safety status; every control period) as one .npz "
+                             "(docs/analysis.md)")
     parser.add_argument("--meshcat", action="store_true",
                         help="serve a live Meshcat view on localhost and run at real-time speed")
     parser.add_argument("--html", default=None, metavar="PATH",
@@ -107,6 +111,11 @@ def run_press_command(args) -> int:
     _check_report_path(args.report, scenario_path)
     if args.html is not None:
         _check_report_path(args.html, [scenario_path] + ([args.report] if args.report else []))
+    if args.log is not None:
+        from sonographer.reporting import check_output_path
+
+        check_output_path(args.log, [scenario_path] + [p for p in (args.report, args.html) if p],
+                          suffixes=(".npz",), flag="--log")
 
     from sonographer.cli._meshcat import start_meshcat, write_html_replay
     from sonographer.diagrams.press import RunPress, validate_press_options
@@ -127,6 +136,13 @@ def run_press_command(args) -> int:
     report["scenario"] = str(scenario_path)
     write_html_replay("press", meshcat, args.html, report)
     _print_summary(report)
+    if args.log:
+        from sonographer.analysis.signal_log import press_signals, write_signal_log
+        from sonographer.systems.hybrid_controller import MONITOR_NAMES
+        from sonographer.systems.probe_command import PHASES
+
+        write_signal_log(args.log, press_signals(result), list(PHASES), list(MONITOR_NAMES))
+        print(f"press: wrote {args.log}", file=sys.stderr)
     if args.report:
         from sonographer.reporting import write_json_report
 

@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from sonographer.cli import _args
+from sonographer.devices import add_device_argument, resolve_device
 
 
 def register(subparsers) -> None:
@@ -62,7 +63,12 @@ def register(subparsers) -> None:
     parser.add_argument("--meshcat", action="store_true",
                         help="serve a live Meshcat view on localhost and run at real-time speed")
     parser.add_argument("--html", default=None, metavar="PATH", help="write a self-contained HTML replay")
+    parser.add_argument("--log", default=None, metavar="FILE.npz",
+                        help="write the run's signals (joint state, probe pose and command, true and sensed "
+                             "wrench, desired force, phase, reward, safety status; every 10 ms) as one .npz "
+                             "(docs/analysis.md); separate from DIR/scan.log")
     parser.add_argument("--seed", type=_args.seed, default=None, help="override the scenario's random_seed (speckle)")
+    add_device_argument(parser, "the reward model (live and virtual images)")
     parser.set_defaults(func=run_scan_command)
 
 
@@ -77,6 +83,7 @@ def register_bench(bench_subparsers) -> None:
                         help="make a live image at every imaging tick, as before on-demand imaging (for comparison)")
     parser.add_argument("--model", default=None, metavar="CKPT", help="reward checkpoint (default: shipped, by anatomy)")
     parser.add_argument("--report", default=None, help="write the JSON report here")
+    add_device_argument(parser, "the reward model (live and virtual images)")
     parser.set_defaults(func=run_bench_scan)
     parser = bench_subparsers.add_parser(
         "plan", help="coarse planner on a default volume: slice and reward ms per image, plan time, images")
@@ -96,13 +103,13 @@ def register_bench(bench_subparsers) -> None:
     parser.set_defaults(func=run_bench_fine_search)
 
 
-def load_scorer(model: str | None, anatomy: str, multi_phantom: bool = False):
+def load_scorer(model: str | None, anatomy: str, multi_phantom: bool = False, device: str = "cpu"):
     """The RewardScorer of ``model`` or the shipped checkpoint for ``anatomy`` (the multi-phantom one if
-    ``multi_phantom``)."""
+    ``multi_phantom``) on torch device ``device`` ("cpu" or "cuda", see :mod:`sonographer.devices`)."""
     from sonographer.models.scoring import RewardScorer, default_checkpoint
 
     path = Path(model) if model else default_checkpoint(anatomy, multi_phantom=multi_phantom)
-    return RewardScorer.from_checkpoint(path), path
+    return RewardScorer.from_checkpoint(path, device=device), path
 
 
 def scan_scenario(args):
@@ -169,6 +176,7 @@ def run_scan_command(args: argparse.Namespace) -> int:
     if args.model and args.multi_phantom_model:
         raise SonographerError("give --model CKPT or --multi-phantom-model, not both")
     scenario = scan_scenario(args)  # flags are checked before torch and Drake load
+    device = resolve_device(args.device)
     import torch
 
     torch.set_num_threads(1)
@@ -182,7 +190,7 @@ def run_scan_command(args: argparse.Namespace) -> int:
     from sonographer.tracked.volume import write_volume
 
     phantom = get_phantom(scenario.phantom.name)
-    scorer, model_path = load_scorer(args.model, phantom.kind, args.multi_phantom_model)
+    scorer, model_path = load_scorer(args.model, phantom.kind, args.multi_phantom_model, device)
     scenario_path = resolve_scenario_path(args.scenario)
     match_live_image_size(scenario, scorer, scenario_path)  # unless the file sets it
     inputs = [scenario_path, model_path]
@@ -193,13 +201,18 @@ def run_scan_command(args: argparse.Namespace) -> int:
     log_path = check_output_path(out / "scan.log", inputs)
     if args.html:
         check_output_path(args.html, inputs)
+    if args.log:
+        check_output_path(args.log, inputs + [report_path, volume_path, video_path, log_path], suffixes=(".npz",),
+                          flag="--log")
     meshcat = start_meshcat("scan", args.meshcat, args.html, scenario.visualization.publish_period_s)
     if meshcat is not None:
         frame_phantom(meshcat, phantom_pose_in_world(scenario), phantom.box_size_m)
-    result = RunScan(scenario, scorer, meshcat, progress=True, realtime=args.meshcat)
+    result = RunScan(scenario, scorer, meshcat, progress=True, realtime=args.meshcat,
+                     signal_log_period_s=0.01 if args.log else None)
     report = dict(result.report)
     report["scenario"] = str(scenario_path)
     report["model"] = str(model_path)
+    report["device"] = device
     written: list[tuple[str, Path]] = []
     if result.volume is not None:
         write_volume(result.volume, volume_path)
@@ -221,6 +234,14 @@ def run_scan_command(args: argparse.Namespace) -> int:
     atomic_write_bytes(log_path, ("\n".join(log) + "\n").encode())
     report["log"] = str(log_path)
     written.append(("log", log_path))
+    if args.log:
+        from sonographer.analysis.signal_log import write_signal_log
+        from sonographer.planning.phases import PHASES
+        from sonographer.systems.hybrid_controller import MONITOR_NAMES
+
+        write_signal_log(args.log, result.extra["signals"], list(PHASES), list(MONITOR_NAMES))
+        report["signal_log"] = str(args.log)
+        written.append(("signal log", Path(args.log)))
     write_json_report(report_path, report)
     written.insert(0, ("report", report_path))
     print(summary)
@@ -266,14 +287,16 @@ def run_bench_scan(args: argparse.Namespace) -> int:
     if args.report:
         check_output_path(args.report)
     scenario = scan_scenario(args)
+    device = resolve_device(args.device)
     import torch
 
     torch.set_num_threads(1)
-    scorer, model_path = load_scorer(args.model, get_phantom(scenario.phantom.name).kind)
+    scorer, model_path = load_scorer(args.model, get_phantom(scenario.phantom.name).kind, device=device)
     match_live_image_size(scenario, scorer, resolve_scenario_path(args.scenario))
     report = bench_scan(scenario, scorer, short=args.short, on_demand_imaging=not args.eager_imaging,
                         progress=sys.stderr.isatty())
     report["model"] = str(model_path)
+    report["device"] = device
     print(format_bench_scan(report))
     if args.report:
         write_json_report(args.report, report)

@@ -18,8 +18,9 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
-from sonographer.diagrams.acquisition import AcquisitionHandles, MakeAcquisitionDiagram
+from sonographer.diagrams.acquisition import AcquisitionHandles, MakeAcquisitionDiagram, timed_systems
 from sonographer.diagrams.station import SetStationInitialConfiguration
+from sonographer.planning.callback_timing import CallbackTimer, attach_timer
 from sonographer.planning.metrics import phantom_errors
 from sonographer.planning.phases import DONE, FAILED, PHASES
 from sonographer.scenario import Scenario
@@ -115,7 +116,8 @@ class ScanProgress:
 
 def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | None = None,
             progress: bool = True, max_sim_time_s: float = 1200.0, video_period_s: float | None = 0.1,
-            realtime: bool = False) -> ScanResult:
+            realtime: bool = False, timer: CallbackTimer | None = None,
+            on_demand_imaging: bool = True, signal_log_period_s: float | None = None) -> ScanResult:
     """Builds the acquisition diagram, runs it until the supervisor is done (or fails), measures.
 
     A run that ends in the supervisor's ``failed`` phase (safety stop, failed coarse plan) or does not
@@ -125,6 +127,11 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
     Args:
         progress: a tqdm bar with the phase and the coarse plan's time left (:class:`ScanProgress`).
         realtime: pace the simulation at real time (a live Meshcat view).
+        timer: charge the systems' callbacks to this timer by part and by phase (``sonographer bench
+            scan``); the runner's monitor is charged as "monitor".  None: untimed.
+        on_demand_imaging: see :func:`MakeAcquisitionDiagram` (False: a live image at every tick).
+        signal_log_period_s: sample the run's signals this often (``extra["signals"]``, for
+            :func:`sonographer.analysis.signal_log.write_signal_log`); None: no signal log.
 
     Raises:
         SonographerError: bad inputs (see :func:`MakeAcquisitionDiagram`); a coarse plan that finds no
@@ -134,13 +141,20 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
     bar = ScanProgress(enabled=progress)
     try:
         diagram, h = MakeAcquisitionDiagram(scenario, scorer, meshcat, X_WI_start, video_period_s,
-                                            progress=bar.coarse if progress else False)
+                                            progress=bar.coarse if progress else False,
+                                            on_demand_imaging=on_demand_imaging)
+        if timer is not None:
+            attach_timer(timed_systems(diagram, h), timer)
         build_s = time.perf_counter() - wall0
         simulator = Simulator(diagram)
         context = simulator.get_mutable_context()
         SetStationInitialConfiguration(h.station, h.station.GetMyMutableContextFromRoot(context), h.q0)
         phase_port = diagram.GetOutputPort("phase")
         phase_log: list[tuple[float, float, str]] = []
+        recorder = None
+        if signal_log_period_s:
+            from sonographer.analysis.signal_log import SignalRecorder
+            recorder = SignalRecorder(diagram, h.station, h.supervisor, signal_log_period_s)
 
         def monitor(root_context):
             t = root_context.get_time()
@@ -148,12 +162,16 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
             if not phase_log or phase_log[-1][2] != PHASES[phase]:
                 phase_log.append((t, time.perf_counter() - wall0, PHASES[phase]))
                 bar.phase(PHASES[phase])
+                if timer is not None:
+                    timer.phase = PHASES[phase]
             bar.advance(t)
+            if recorder is not None:
+                recorder(root_context)
             if phase in (DONE, FAILED):
                 return EventStatus.ReachedTermination(None, PHASES[phase])
             return EventStatus.Succeeded()
 
-        simulator.set_monitor(monitor)
+        simulator.set_monitor(monitor if timer is None else lambda c: timer.call("monitor", monitor, c))
         if realtime:
             simulator.set_target_realtime_rate(1.0)
         simulator.Initialize()
@@ -164,7 +182,8 @@ def RunScan(scenario: Scenario, scorer, meshcat=None, X_WI_start: np.ndarray | N
     report, parts = scan_report(scenario, diagram, h, context, max_sim_time_s,
                                 timings={"build_s": build_s, "total_wall_s": wall})
     return ScanResult(report=report, phase_log=phase_log, **parts,
-                      extra={"diagram": diagram, "simulator": simulator, "handles": h})
+                      extra={"diagram": diagram, "simulator": simulator, "handles": h,
+                             "signals": recorder.signals() if recorder is not None else None})
 
 
 def scan_report(scenario: Scenario, diagram, h: AcquisitionHandles, context, max_sim_time_s: float,
