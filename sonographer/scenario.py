@@ -136,8 +136,8 @@ class ImagingConfig:
         seed: seed of the speckle.
         contact_tolerance_mm: a scan line stays coupled while its element is at most this far above the
             phantom's surface, mm (default 3: couplant gel bridging a gap of a few mm under a tilted face;
-            0.3, the default until the thirteenth session, is a dry contact on a stiff block; the B-mode
-            model's ``contact_tolerance_m``).
+            0.3 is a dry contact on a stiff block, the coupling the one-phantom models were trained with;
+            the B-mode model's ``contact_tolerance_m``).
     """
 
     enabled: bool = False

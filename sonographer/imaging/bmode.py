@@ -64,8 +64,8 @@ class BModeConfig:
         tile_spacing_m: (hz, hy, hx) voxel size of the tile, metres.
         contact_tolerance_m: a scan line is coupled while its element is at most this far above the
             surface, metres (default 3 mm: couplant gel bridges a gap of a few millimetres, so a face
-            tilted in plane by up to about 9 degrees about its centre stays coupled; 0.3 mm, the default
-            until the thirteenth session, is a dry contact on a stiff block).
+            tilted in plane by up to about 9 degrees about its centre stays coupled; 0.3 mm is a dry
+            contact on a stiff block, the coupling the one-phantom models were trained with).
         full_coupling_force_N: contact force at which coupling is complete, N (linear below).
         compression_length_m: decay length L of the tissue displacement under a pressing probe, m.
         max_penetration_m: deepest allowed face penetration below the surface, metres.

@@ -183,10 +183,10 @@ class FineSearchConfig:
         coarse_prior_position_by_kind: ``coarse_prior_position`` per phantom kind, which
             :meth:`for_kind` applies (merged with the defaults like ``turn_margin_by_kind``).  Default:
             on for the kidney, whose learned live reward is flat within about 0.01 over 2-3 mm, where
-            the compounded volume's smoothed field is not: in the fourth session's 60-trial run the
-            kidney's chosen coarse candidates were 1.38 mm from the standard pose on average and the
-            live search moved them to 2.35 mm.  Off for the vessel (a position prior moved its plane
-            1-2 mm off the centreline, third session) and the heart (its live search improved on the
+            the compounded volume's smoothed field is not: in a 60-trial run without it the kidney's
+            chosen coarse candidates were 1.38 mm from the standard pose on average and the live search
+            moved them to 2.35 mm.  Off for the vessel (a position prior moved its plane 1-2 mm off the
+            centreline) and the heart (its live search improved on the
             candidates' position: 2.6 -> 1.98 mm).
         turn_margin: a pose that differs from the incumbent best in R_z or R_x replaces it only if its
             score is higher by more than this (reward units; the candidate check compares live rewards
@@ -203,10 +203,10 @@ class FineSearchConfig:
         candidate_tilt_sigmas: the live candidate check's incumbent (the candidate the others must beat
             by the turn margin) is the best-ranked coarse candidate whose tilt R_x lies within this many
             scales of the experts' final tilt (the reward checkpoint's tilt prior; with the shipped models
-            +-15 deg), not simply the coarse best; 0 = the coarse best always (the rule before the
-            fourteenth session).  Default 3: at the gel-coupled default a coarse best tilted 25-30 deg
-            about an unseen organ's long axis images, and the margin kept it over upright candidates
-            (docs/planning.md, "Fourteenth session"); no recorded seen-phantom trial changes.
+            +-15 deg), not simply the coarse best; 0 = the coarse best always.  Default 3: at the
+            gel-coupled default a coarse best tilted 25-30 deg about an unseen organ's long axis images,
+            and the margin kept it over upright candidates (docs/planning.md); no recorded seen-phantom
+            trial changes.
     """
 
     strategy: str = "pattern"

@@ -1,8 +1,8 @@
 """The experts' probe tilt as a prior of the acquisition loop.
 
 Why: the organs here are nearly symmetric about their long axes, so a reward of the image alone scores
-planes through the long axis alike whatever the probe's tilt about it; in the fifth session's 60-trial
-experiment the heart at 90 deg ended 10 deg tilted in three of five trials, its coarse field's tilted
+planes through the long axis alike whatever the probe's tilt about it; in a 60-trial
+experiment without this prior the heart at 90 deg ended 10 deg tilted in three of five trials, its coarse field's tilted
 cell ahead of the untilted one by 0.002.  The demonstrations hold what the image does not: how the
 experts held the probe at the end of each search.  This module learns that from their final poses and
 turns it into a bounded penalty that the coarse planner and the fine search subtract from the rewards
