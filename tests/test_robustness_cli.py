@@ -215,6 +215,15 @@ def test_an_interrupt_during_overwrite_leaves_the_old_or_the_new_recording(tmp_p
     assert code == 0, err
 
 
+def _default_sigint() -> None:
+    """In the child, before exec: SIGINT back to its default action.  The test run itself may have SIGINT
+    ignored (a shell starts background jobs that way), and an ignored signal stays ignored across exec,
+    so the child would never see the interrupt this test sends."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_a_real_sigint_during_recording_leaves_the_old_recording(tmp_path):
     import signal
     import subprocess
@@ -228,7 +237,7 @@ def test_a_real_sigint_during_recording_leaves_the_old_recording(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "sonographer", "demos", "record", "--phantom", "vessel_seen",
                              "--count", "50", "--kinematic", "--rows", "64", "--cols", "64", "--seed", "5",
                              "--overwrite", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env=env)
+                            env=env, preexec_fn=_default_sigint)
     deadline = time.time() + 120
     while time.time() < deadline and not any(p.name.startswith(".demos.recording-") for p in tmp_path.iterdir()):
         time.sleep(0.05)
