@@ -6,6 +6,8 @@ Examples::
     sonographer scan --scenario kidney                 # the built-in kidney scenario (also: vessel, heart)
     sonographer scan --phantom kidney_seen --yaw-deg 30          # that phantom, turned 30 deg, its model
     sonographer scan --phantom heart_seen --x-mm 600 --y-mm -50  # placed elsewhere on the table
+    sonographer scan --phantom vessel_unseen --operator-region --operator-seed 4  # region over the target
+    sonographer scan --region-mm 45 -25 -45 -25 -45 0  # sweep these three points (phantom frame, mm)
     sonographer scan --scenario my.yaml --model ckpt.pt --report scan.json
     sonographer scan --strategy grid                   # the paper's 625-move fine search
     sonographer scan --html scan.html --meshcat        # replay page / live view
@@ -68,6 +70,17 @@ def register(subparsers) -> None:
                              "wrench, desired force, phase, reward, safety status; every 10 ms) as one .npz "
                              "(docs/analysis.md); separate from DIR/scan.log")
     parser.add_argument("--seed", type=_args.seed, default=None, help="override the scenario's random_seed (speckle)")
+    region = parser.add_mutually_exclusive_group()
+    region.add_argument("--region-mm", type=_args.FiniteFloat(unit="mm"), nargs=6, default=None,
+                        metavar=("X1", "Y1", "X2", "Y2", "X3", "Y3"),
+                        help="sweep the parallelogram P1, P2, P3, P1 + P3 - P2 given by three points on the "
+                             "phantom's top face, phantom frame, mm (P2 the shared corner; default: the "
+                             "scenario's scan.region_mm, or the top face less scan.margin_mm)")
+    region.add_argument("--operator-region", action="store_true",
+                        help="sweep a region drawn over the target as an operator would pick it from outside "
+                             "the block, with a seeded 3 mm / 5 deg imprecision (docs/planning.md)")
+    parser.add_argument("--operator-seed", type=_args.seed, default=None, metavar="S",
+                        help="seed of the operator's imprecision with --operator-region (default 0)")
     add_device_argument(parser, "the reward model (live and virtual images)")
     parser.set_defaults(func=run_scan_command)
 
@@ -139,6 +152,26 @@ def scan_scenario(args):
     return scenario
 
 
+def scan_region(args, scenario):
+    """``(scenario, source)``: the scenario with the sweep region of ``--region-mm`` or
+    ``--operator-region`` (:func:`sonographer.planning.scan_setup.set_scan_region`) and how it was made
+    ("operator", "given" or "whole_face").
+
+    Raises:
+        SonographerError: points off the top face, not finite or collinear; ``--operator-seed`` without
+            ``--operator-region``; no operator region for the phantom.
+    """
+    from sonographer.errors import SonographerError
+    from sonographer.planning.scan_setup import set_scan_region
+
+    operator = bool(getattr(args, "operator_region", False))
+    seed = getattr(args, "operator_seed", None)
+    if seed is not None and not operator:
+        raise SonographerError("--operator-seed needs --operator-region")
+    return set_scan_region(scenario, getattr(args, "region_mm", None), operator=operator,
+                           operator_seed=0 if seed is None else seed)
+
+
 def write_video(frames, path: Path, fps: float) -> Path:
     """Writes uint8 frames (N, rows, cols) as an mp4 (OpenCV ``mp4v``) atomically; returns the path."""
     import os
@@ -176,6 +209,7 @@ def run_scan_command(args: argparse.Namespace) -> int:
     if args.model and args.multi_phantom_model:
         raise SonographerError("give --model CKPT or --multi-phantom-model, not both")
     scenario = scan_scenario(args)  # flags are checked before torch and Drake load
+    scenario, region_source = scan_region(args, scenario)
     device = resolve_device(args.device)
     import torch
 
@@ -210,6 +244,7 @@ def run_scan_command(args: argparse.Namespace) -> int:
     result = RunScan(scenario, scorer, meshcat, progress=True, realtime=args.meshcat,
                      signal_log_period_s=0.01 if args.log else None)
     report = dict(result.report)
+    report["scan_region_source"] = region_source
     report["scenario"] = str(scenario_path)
     report["model"] = str(model_path)
     report["device"] = device

@@ -18,11 +18,13 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
-from sonographer.diagrams.acquisition import AcquisitionHandles, MakeAcquisitionDiagram, timed_systems
+from sonographer.diagrams.acquisition import (AcquisitionHandles, MakeAcquisitionDiagram, region_points_Ph,
+                                              timed_systems)
 from sonographer.diagrams.station import SetStationInitialConfiguration
 from sonographer.planning.callback_timing import CallbackTimer, attach_timer
 from sonographer.planning.metrics import phantom_errors
 from sonographer.planning.phases import DONE, FAILED, PHASES
+from sonographer.planning.scan_setup import region_source
 from sonographer.scenario import Scenario
 
 
@@ -240,6 +242,9 @@ def scan_report(scenario: Scenario, diagram, h: AcquisitionHandles, context, max
         "tilt_prior": h.tilt_prior.to_report() if h.tilt_prior is not None else None,
         "sweep_frames": len(sweep),
         "sweep_lines": int(len(h.path_W.lines)),
+        "scan_region_mm": [[float(p[0]) * 1e3, float(p[1]) * 1e3]
+                           for p in region_points_Ph(scenario, h.phantom.box_size_m)],
+        "scan_region_source": region_source(scenario),
         "compounding_s": compound_s if volume is not None else None,
         "volume_shape_xyz": list(volume.shape_xyz) if volume is not None else None,
         "sim_time_s": sim_t,

@@ -82,3 +82,78 @@ def match_live_image_size(scenario: Scenario, scorer, scenario_path: str | Path)
     it with a clear error)."""
     if not explicit_imaging_size(scenario_path):
         scenario.imaging.rows, scenario.imaging.cols = (int(v) for v in scorer.image_shape)
+
+
+REGION_SOURCES = ("operator", "given", "whole_face")
+"""How a scan's region was made: drawn by the operator model, given as three points, or the top face
+less ``scan.margin_mm`` (the default while ``scan.region_mm`` is empty)."""
+
+
+def region_source(scenario: Scenario) -> str:
+    """How the scenario's own region was made: "given" when it holds three points in ``scan.region_mm``,
+    else "whole_face" (only :func:`set_scan_region` knows of an operator-drawn region)."""
+    return "given" if scenario.scan.region_mm else "whole_face"
+
+
+def check_region_mm(region_mm, box_size_m, flag: str = "--region-mm") -> list[list[float]]:
+    """``region_mm`` (six numbers X1 Y1 X2 Y2 X3 Y3, or three [x, y] pairs; phantom frame Ph, mm) as
+    three [x, y] points, after checking they are finite, on the phantom's top face of size
+    ``box_size_m`` (3,) metres, and span a parallelogram.
+
+    Raises:
+        ConfigError: one line naming ``flag``.
+    """
+    import numpy as np
+
+    from sonographer.errors import SonographerError
+    from sonographer.planning.scan_path import check_region_on_surface
+
+    values = np.asarray(region_mm, dtype=float).ravel()
+    if values.size != 6:
+        raise ConfigError(f"{flag} needs six numbers X1 Y1 X2 Y2 X3 Y3 (phantom frame, mm), got {values.size}")
+    if not np.all(np.isfinite(values)):
+        raise ConfigError(f"{flag} {' '.join(f'{v:g}' for v in values)} must be finite numbers")
+    points = values.reshape(3, 2)
+    try:
+        check_region_on_surface(np.column_stack([points * 1e-3, np.zeros(3)]), box_size_m)
+    except SonographerError as err:
+        raise ConfigError(f"{flag}: {err}") from None
+    e1, e3 = points[0] - points[1], points[2] - points[1]
+    if min(np.linalg.norm(e1), np.linalg.norm(e3)) < 1.0 or abs(e1[0] * e3[1] - e1[1] * e3[0]) < 1.0:
+        raise ConfigError(f"{flag}: the three points must be distinct and not collinear (a parallelogram "
+                          f"P1, P2, P3 of at least 1 mm^2)")
+    return [[float(x), float(y)] for x, y in points]
+
+
+def set_scan_region(scenario: Scenario, region_mm=None, operator: bool = False,
+                    operator_seed: int = 0) -> tuple[Scenario, str]:
+    """``scenario`` with its sweep region set, and how the region was made (one of :data:`REGION_SOURCES`).
+
+    Args:
+        region_mm: six numbers or three [x, y] points (phantom frame Ph, mm) for ``scan.region_mm``.
+        operator: draw the region with the operator model
+            (:func:`sonographer.planning.operator_region.operator_region_Ph`) for the scenario's phantom.
+        operator_seed: seed of the operator's imprecision (equal seeds give equal regions).
+
+    Neither given: the scenario is returned as it is ("given" if it holds ``scan.region_mm``, else
+    "whole_face").
+
+    Raises:
+        ConfigError: both given, or bad points (see :func:`check_region_mm`).
+        SonographerError: no operator region for this phantom.
+    """
+    from sonographer.imaging.phantoms import get_phantom
+
+    if region_mm is not None and operator:
+        raise ConfigError("give --region-mm or --operator-region, not both")
+    if region_mm is None and not operator:
+        return scenario, region_source(scenario)
+    phantom = get_phantom(scenario.phantom.name)
+    if operator:
+        from sonographer.planning.operator_region import operator_region_Ph, region_mm as to_mm
+
+        points, source = to_mm(operator_region_Ph(phantom, seed=operator_seed)), "operator"
+    else:
+        points, source = check_region_mm(region_mm, phantom.box_size_m), "given"
+    scan = dataclasses.replace(scenario.scan, region_mm=points)
+    return dataclasses.replace(scenario, scan=scan), source
