@@ -96,13 +96,16 @@ def step_toward_pose(p_ref: np.ndarray, R_ref: np.ndarray, p_cmd: np.ndarray, R_
     """
     limited = False
     d = p_cmd - p_ref
-    dist = float(np.linalg.norm(d))
+    # norms of 3-vectors on plain floats (np.linalg.norm's call overhead exceeds the arithmetic)
+    d0, d1, d2 = d.tolist()
+    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     p = p_cmd
     if dist > max_step_m:
         p = p_ref + d * (max_step_m / dist)
         limited = True
     R = R_cmd
-    angle = float(np.linalg.norm(w_err))
+    w0, w1, w2 = np.asarray(w_err, float).tolist()
+    angle = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
     if angle > max_step_rad:
         R = axis_angle_rotation(w_err * (max_step_rad / angle)) @ R_ref
         limited = True
@@ -189,20 +192,52 @@ class SlowZone:
     zone_m: float = SLOW_ZONE_M
     speed_m_s: float = 0.006
 
+    def __post_init__(self) -> None:
+        # plain-float copies of the arrays: the query below runs every control period on a handful of
+        # points, where numpy's per-call overhead would exceed the arithmetic (derived constants only)
+        X = np.asarray(self.X_PhW, float)
+        object.__setattr__(self, "_R_PhW", tuple(tuple(row) for row in X[:3, :3].tolist()))
+        object.__setattr__(self, "_p_PhW", tuple(X[:3, 3].tolist()))
+        object.__setattr__(self, "_half", tuple(np.asarray(self.half_extents_m, float).tolist()))
+        object.__setattr__(self, "_points_I", tuple(tuple(p) for p in np.asarray(self.points_I, float).tolist()))
+
     def nearest(self, p_WI: np.ndarray, R_WI: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """The face point nearest the block: ``(distance m (0 inside), unit direction toward the block in
-        W (3,), its offset from Io in W (3,))``."""
-        R, t = self.X_PhW[:3, :3], self.X_PhW[:3, 3]
-        offsets_W = self.points_I @ R_WI.T
-        q = (p_WI + offsets_W) @ R.T + t
-        q[:, 2] += self.half_extents_m[2]  # relative to the block's centre
-        outside = np.maximum(np.abs(q) - self.half_extents_m, 0.0)
-        distance = np.linalg.norm(outside, axis=1)
-        k = int(np.argmin(distance))
-        if distance[k] > 0.0:
-            toward_Ph = -np.sign(q[k]) * outside[k] / distance[k]
+        W (3,), its offset from Io in W (3,))``.
+
+        Args:
+            p_WI: (3,) position of Io in W, m; R_WI: (3, 3) orientation of I in W.
+        Of face points at equal distance, the first in ``points_I`` is taken.
+        """
+        (R00, R01, R02), (R10, R11, R12), (R20, R21, R22) = self._R_PhW
+        t0, t1, t2 = self._p_PhW
+        hx, hy, hz = self._half
+        p0, p1, p2 = p_WI.tolist()
+        (W00, W01, W02), (W10, W11, W12), (W20, W21, W22) = R_WI.tolist()
+        best = None
+        for a, b, c in self._points_I:
+            # offset of the face point from Io in W, then the point in Ph relative to the block's centre
+            o0 = a * W00 + b * W01 + c * W02
+            o1 = a * W10 + b * W11 + c * W12
+            o2 = a * W20 + b * W21 + c * W22
+            s0, s1, s2 = p0 + o0, p1 + o1, p2 + o2
+            q0 = s0 * R00 + s1 * R01 + s2 * R02 + t0
+            q1 = s0 * R10 + s1 * R11 + s2 * R12 + t1
+            q2 = s0 * R20 + s1 * R21 + s2 * R22 + t2 + hz
+            e0, e1, e2 = abs(q0) - hx, abs(q1) - hy, abs(q2) - hz
+            u0, u1, u2 = max(e0, 0.0), max(e1, 0.0), max(e2, 0.0)
+            distance = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+            if best is None or distance < best[0]:
+                best = (distance, (q0, q1, q2), (e0, e1, e2), (u0, u1, u2), (o0, o1, o2))
+        distance, q, excess, outside, offset = best
+        if distance > 0.0:
+            toward_Ph = [-math.copysign(outside[i] / distance, q[i]) if outside[i] > 0.0 else 0.0
+                         for i in range(3)]
         else:  # inside: deeper through the nearest face
-            axis = int(np.argmax(np.abs(q[k]) - self.half_extents_m))
-            toward_Ph = np.zeros(3)
-            toward_Ph[axis] = -np.sign(q[k, axis]) or -1.0
-        return float(distance[k]), R.T @ toward_Ph, offsets_W[k]
+            axis = max(range(3), key=excess.__getitem__)
+            toward_Ph = [0.0, 0.0, 0.0]
+            toward_Ph[axis] = 1.0 if q[axis] < 0.0 else -1.0
+        d0, d1, d2 = toward_Ph
+        toward_W = np.array([R00 * d0 + R10 * d1 + R20 * d2, R01 * d0 + R11 * d1 + R21 * d2,
+                             R02 * d0 + R12 * d1 + R22 * d2])
+        return distance, toward_W, np.array(offset)

@@ -74,17 +74,25 @@ most at ``max_speed_mm_s``; the factor leaves room for tracking and for the firs
 def rotation_error(R_des: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Rotation vector (axis * angle, rad, in W) of ``R_des R^T``: the rotation that takes R to R_des."""
     R_err = R_des @ R.T
-    cos_angle = min(1.0, max(-1.0, 0.5 * (R_err[0, 0] + R_err[1, 1] + R_err[2, 2] - 1.0)))
+    # element arithmetic on plain floats (indexing a numpy array element by element costs more)
+    (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = R_err.tolist()
+    cos_angle = min(1.0, max(-1.0, 0.5 * (e00 + e11 + e22 - 1.0)))
     angle = math.acos(cos_angle)
-    w = np.array([R_err[2, 1] - R_err[1, 2], R_err[0, 2] - R_err[2, 0], R_err[1, 0] - R_err[0, 1]])
+    w0, w1, w2 = e21 - e12, e02 - e20, e10 - e01
     s = math.sin(angle)
     if s > 1e-6:
-        return w * (angle / (2.0 * s))
+        f = angle / (2.0 * s)
+        return np.array([w0 * f, w1 * f, w2 * f])
     if angle < 1.0:  # small angle: w = 2 sin(angle) axis
-        return 0.5 * w
+        return np.array([0.5 * w0, 0.5 * w1, 0.5 * w2])
     # angle near pi: w vanishes, take the axis from Drake's robust conversion
     angle_axis = RotationMatrix(R_err).ToAngleAxis()
     return angle_axis.axis() * angle_axis.angle()
+
+
+def _cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """Cross product ``a x b`` of two 3-vectors given as floats (np.cross has a large per-call overhead)."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 def _sym_sqrt(A: np.ndarray) -> np.ndarray:
@@ -237,13 +245,14 @@ class HybridForceImpedanceController(LeafSystem):
         self._q_low_inner = self._q_lower + self._margin
         self._q_high_inner = self._q_upper - self._margin
         self._zeros = np.zeros(n)
+        self._zero3 = np.zeros(3)
         self._eye6_eps = 1e-8 * np.eye(6)
         self._q_nominal = None if q_nominal is None else np.asarray(q_nominal, float).copy()
 
-        self.DeclareVectorInputPort("iiwa_state", 2 * n)
-        self.DeclareAbstractInputPort("X_WI_desired", AbstractValue.Make(RigidTransform()))
-        self.DeclareVectorInputPort("contact_force_desired", 1)
-        self.DeclareVectorInputPort("wrench_measured", 6)
+        self._state_port = self.DeclareVectorInputPort("iiwa_state", 2 * n)
+        self._pose_port = self.DeclareAbstractInputPort("X_WI_desired", AbstractValue.Make(RigidTransform()))
+        self._force_port = self.DeclareVectorInputPort("contact_force_desired", 1)
+        self._wrench_port = self.DeclareVectorInputPort("wrench_measured", 6)
         self._tau_index = self.DeclareDiscreteState(n)
         self._stop_index = self.DeclareDiscreteState(1)
         status0 = np.zeros(STATUS_SIZE)
@@ -311,9 +320,9 @@ class HybridForceImpedanceController(LeafSystem):
     def _compute(self, context, discrete_state, q_nom: np.ndarray, initializing: bool = False) -> None:
         c = self._config
         nq = self._nq
-        x = self.get_input_port(0).Eval(context)
+        x = self._state_port.Eval(context)
         q, v = x[:nq], x[nq:]
-        wrench = self.get_input_port(3).Eval(context)
+        wrench = self._wrench_port.Eval(context)
         discrete = context.get_discrete_state()
         stopped = discrete.get_vector(self._stop_index).GetAtIndex(0) > 0.5
         status = discrete.get_vector(self._status_index).value()
@@ -330,18 +339,20 @@ class HybridForceImpedanceController(LeafSystem):
         Cv = plant.CalcBiasTerm(pc)
         tau_g = plant.CalcGravityGeneralizedForces(pc)
 
-        force_norm = float(np.linalg.norm(wrench[3:]))
+        f_env = wrench[3:]
+        fx, fy, fz = f_env.tolist()
+        force_norm = math.sqrt(fx * fx + fy * fy + fz * fz)
         if not mem.stopped and force_norm > c.safety_force_limit_n:
             mem.stopped = True
             mem.trip_time_s = context.get_time()
             mem.trip_force_N = force_norm
 
         # the command; a non-finite one holds the last reference in pose mode
-        X_cmd = self.get_input_port(1).Eval(context)
+        X_cmd = self._pose_port.Eval(context)
         p_cmd, R_cmd = X_cmd.translation(), X_cmd.rotation().matrix()
-        f_cmd = float(self.get_input_port(2).Eval(context)[0])
+        f_cmd = float(self._force_port.Eval(context)[0])
         p_prev, R_prev = prev[:3], prev[3:].reshape(3, 3, order="F")
-        if not (np.all(np.isfinite(p_cmd)) and np.all(np.isfinite(R_cmd))):
+        if not (np.isfinite(p_cmd).all() and np.isfinite(R_cmd).all()):
             p_cmd, R_cmd, f_cmd = p_prev, R_prev, 0.0
 
         if mem.stopped:
@@ -353,7 +364,7 @@ class HybridForceImpedanceController(LeafSystem):
             p_ref, R_ref = p_cmd, R_cmd
         else:
             X_WI = plant.CalcRelativeTransform(pc, self._world, self._frame_I)
-            J = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, self._frame_I, np.zeros(3),
+            J = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, self._frame_I, self._zero3,
                                                   self._world, self._world)
             f_des = clamp_force_setpoint(f_cmd, c.safety_force_limit_n)
             # reference governor: the tracked pose moves toward the command at bounded speeds
@@ -365,10 +376,10 @@ class HybridForceImpedanceController(LeafSystem):
                 w_step = rotation_error(R_ref, R_prev)
             if self._zone is not None:
                 p_ref = self._zone_limit_reference(p_ref, R_ref, p_prev, w_step, monitor)
-            R = X_WI.rotation().matrix()
+            R, p_WI = X_WI.rotation().matrix(), X_WI.translation()
             e = np.empty(6)
             e[:3] = rotation_error(R_ref, R)
-            e[3:] = p_ref - X_WI.translation()
+            e[3:] = p_ref - p_WI
             V_des = np.empty(6)
             if initializing:
                 # The first period's velocity feedforward is differenced against the state's default (the
@@ -397,13 +408,13 @@ class HybridForceImpedanceController(LeafSystem):
                 D = inertia[86:122].reshape(6, 6)
             Minv_JT = Minv @ J.T
             n = R_ref[:, 2]
-            f_meas = -float(n @ wrench[3:])
+            f_meas = -float(n @ f_env)
             F = hybrid_wrench(e, V, D, self._K_diag, n, f_des > 0.0, mem, f_meas, f_des, c, self._period)
-            self._limit_wrench(F, Jv, wrench[3:], force_norm, J, Minv_JT, monitor, X_WI)
-            # dynamically consistent nullspace projector N^T = I - J^T (Lambda J M^-1)
-            Jbar_T = Lambda @ Minv_JT.T
+            self._limit_wrench(F, Jv, f_env, force_norm, J, Minv_JT, monitor, p_WI, R)
+            # dynamically consistent nullspace projector N^T = I - J^T (Lambda J M^-1), applied as
+            # matrix-vector products: J^T (Lambda ((M^-1 J^T)^T tau))
             tau_posture = c.nullspace_stiffness * (q_nom - q) - c.nullspace_damping * v
-            tau_null = tau_posture - J.T @ (Jbar_T @ tau_posture)
+            tau_null = tau_posture - J.T @ (Lambda @ (Minv_JT.T @ tau_posture))
             tau = J.T @ F + tau_null + Cv - tau_g + self._limit_torque(q, v)
         brake = joint_speed_brake(v, np.diag(M), self._brake_time, self._v_max)
         if brake is not None:
@@ -434,7 +445,10 @@ class HybridForceImpedanceController(LeafSystem):
         distance, toward, r = zone.nearest(p_ref, R_ref)
         if not 0.0 < distance < zone.zone_m:  # inside the block the contact push cap governs
             return p_ref
-        approach = float((p_ref - p_prev + np.cross(w_step, r)) @ toward)
+        d0, d1, d2 = (p_ref - p_prev).tolist()
+        c0, c1, c2 = _cross3(*w_step.tolist(), *r.tolist())
+        n0, n1, n2 = toward.tolist()
+        approach = (d0 + c0) * n0 + (d1 + c1) * n1 + (d2 + c2) * n2
         allowed = zone.speed_m_s * self._period
         if approach <= allowed * (1.0 + 1e-9):
             return p_ref
@@ -446,7 +460,8 @@ class HybridForceImpedanceController(LeafSystem):
         return 1.0 / float(d @ (J[3:] @ Minv_JT[:, 3:]) @ d)
 
     def _limit_wrench(self, F: np.ndarray, V_W: np.ndarray, f_env_W: np.ndarray, force_norm: float,
-                      J: np.ndarray, Minv_JT: np.ndarray, monitor: np.ndarray, X_WI: RigidTransform) -> None:
+                      J: np.ndarray, Minv_JT: np.ndarray, monitor: np.ndarray, p_WI: np.ndarray,
+                      R_WI: np.ndarray) -> None:
         """Safety monitor on the task wrench ``F`` (6,), in place: the slow zone brake, the contact push
         cap and the probe speed brake.
 
@@ -454,15 +469,19 @@ class HybridForceImpedanceController(LeafSystem):
             V_W: (6,) measured spatial velocity of I in W [w; v].
             f_env_W: (3,) force of the environment on the probe in W, N; ``force_norm`` its magnitude.
             J, Minv_JT: (6, 7) Jacobian of I and (7, 6) ``M^-1 J^T`` (effective masses).
-            monitor: (4,) counts, incremented for each limiter that acts.
+            monitor: (6,) counts, incremented for each limiter that acts.
+            p_WI, R_WI: (3,) position and (3, 3) orientation of I in W (the measured pose).
         """
         c = self._config
         v_W = V_W[3:]
+        w0, w1, w2, v0, v1, v2 = V_W.tolist()
         zone = self._zone
         if zone is not None:
-            distance, toward, r = zone.nearest(X_WI.translation(), X_WI.rotation().matrix())
+            distance, toward, r = zone.nearest(p_WI, R_WI)
             if 0.0 < distance < zone.zone_m:  # the approach; in contact the push cap governs
-                speed_toward = float((v_W + np.cross(V_W[:3], r)) @ toward)
+                c0, c1, c2 = _cross3(w0, w1, w2, *r.tolist())
+                n0, n1, n2 = toward.tolist()
+                speed_toward = (v0 + c0) * n0 + (v1 + c1) * n1 + (v2 + c2) * n2
                 if speed_toward > zone.speed_m_s + ZONE_BRAKE_MARGIN_M_S:
                     push = float(toward @ F[3:])
                     balance = max(0.0, -float(toward @ f_env_W))
@@ -483,7 +502,7 @@ class HybridForceImpedanceController(LeafSystem):
                     F[3:] -= (push - cap) * u
                     monitor[MONITOR_CONTACT_CAP] += 1.0
         limit = MEASURED_SPEED_FACTOR * self._max_speed
-        speed = float(np.linalg.norm(v_W))
+        speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
         if speed > limit:
             F[3:] += speed_brake_force(v_W, limit, self._mass_along(v_W / speed, J, Minv_JT), self._brake_time)
             monitor[MONITOR_SPEED_BRAKE] += 1.0
