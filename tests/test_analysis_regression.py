@@ -1,7 +1,7 @@
 """Regression tests on the analysis runs' diagram outputs: force steps (ideal sensing) and the joint-torque
 estimate at its documented defaults, pinned in tests/data/analysis_regression.json (regenerate with
 ``python scripts/make_analysis_regression.py`` only after an intentional change); and the linear model's
-low-frequency gain against the simulated one.
+low-frequency gain against the simulated one on both phantoms (slow).
 
 Tolerances: forces +-0.005 N (as the station's press regression), rise and settling times +-0.01 s,
 overshoot +-0.5 percentage points, steady-state errors +-0.005 N; LogVectorOutput logs are bit-identical
@@ -66,23 +66,65 @@ def test_joint_torque_estimate_holds_the_press_and_matches_the_pinned_run(sensed
     assert np.allclose(gen.samples(sensed, pinned["sample_times_s"][:5]), pinned["sensed_forces_N"], atol=0.005)
 
 
-@pytest.mark.slow
-def test_linear_model_predicts_the_simulated_low_frequency_gain():
-    """Tolerance: 2 % on |H| at the lowest excited frequency (0.5 Hz), 5 degrees on the phase; on the wax
-    phantom (on the gel the linear model does not yet reproduce the simulated response: docs/analysis.md)."""
-    from sonographer.analysis.linearize import linear_report, linearize_loop
-    from sonographer.analysis.runs import run_force_frequency
+@pytest.fixture(scope="module")
+def equilibria():
+    """The settled 5 N press of a built-in scenario, computed once per module."""
+    from sonographer.analysis.linearize import equilibrium_from_press
     from sonographer.scenario import load_scenario
 
-    scenario = load_scenario("kidney")
-    lin = linearize_loop(scenario, force_N=5.0)
+    cache = {}
+
+    def get(name: str):
+        if name not in cache:
+            cache[name] = (load_scenario(name), equilibrium_from_press(load_scenario(name), 5.0))
+        return cache[name]
+
+    return get
+
+
+def _low_frequency_check(scenario, lin, amplitude_N: float):
+    from sonographer.analysis.linearize import linear_report
+    from sonographer.analysis.runs import run_force_frequency
+
     sim = run_force_frequency(scenario, 5.0, f_min_hz=0.5, f_max_hz=4.0, n_freqs=3, period_s=2.0, periods=1,
-                              settle_s=1.0)
-    assert not sim.rate_limited
+                              settle_s=1.0, amplitude_N=amplitude_N)
+    assert not sim.rate_limited and not any(sim.monitor_periods.values())  # no limiter shaped the response
+    assert set(sim.monitor_periods) == {"reference_governor", "slow_zone_reference", "contact_push_cap",
+                                        "slow_zone_brake", "probe_speed_brake", "joint_speed_brake"}
     report = linear_report(lin, sim.freqs_hz)
     assert report["stable"]
+    return report, sim
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["default", "kidney"])
+def test_linear_model_predicts_the_simulated_low_frequency_gain(name, equilibria):
+    """The secant linear model (the default) against a 0.5 N multisine, on the gel (default) and the wax
+    (kidney).  Tolerance: 2 % on |H| at the lowest excited frequency (0.5 Hz), 5 degrees on its phase."""
+    from sonographer.analysis.linearize import linearize_loop
+
+    scenario, eq = equilibria(name)
+    report, sim = _low_frequency_check(scenario, linearize_loop(scenario, eq=eq), 0.5)
+    assert report["plant_linearization"] == "secant"
     assert report["magnitude"][0] == pytest.approx(abs(sim.H[0]), rel=0.02)
     assert abs(report["phase_deg"][0] - np.degrees(np.angle(sim.H[0]))) < 5.0
+
+
+@pytest.mark.slow
+def test_taylor_model_predicts_the_small_signal_gain_on_the_gel(equilibria):
+    """On the gel the contact force is nearly flat in a friction band a few micrometres wide around the
+    settled press: the exact local (Taylor) model predicts a 0.002 N multisine (0.2 um of motion), which
+    stays inside it.  Tolerances: 2 % on |H| at 0.5 Hz, 5 degrees; the band's local stiffness is below a
+    third of the secant one."""
+    from sonographer.analysis.linearize import contact_stiffness, linearize_loop
+
+    scenario, eq = equilibria("default")
+    report, sim = _low_frequency_check(scenario, linearize_loop(scenario, eq=eq, plant_steps=None), 0.002)
+    assert report["plant_linearization"] == "taylor"
+    assert report["magnitude"][0] == pytest.approx(abs(sim.H[0]), rel=0.02)
+    assert abs(report["phase_deg"][0] - np.degrees(np.angle(sim.H[0]))) < 5.0
+    k = contact_stiffness(scenario, eq)
+    assert 0.0 < k["contact_stiffness_local_N_m"] < k["contact_stiffness_secant_N_m"] / 3.0
 
 
 def test_ideal_sensing_wires_the_true_wrench_and_the_others_insert_the_sensing_system():

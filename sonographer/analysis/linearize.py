@@ -2,15 +2,26 @@
 
 How, and why this way:
 
-- **Plant: Drake's** ``FirstOrderTaylorApproximation`` (the same derivatives as ``Linearize``, without
-  its equilibrium check, which a pressing arm meets only to ~1e-6) of a dedicated *analysis plant*: the
-  station's arm, probe and phantom (same models, contact model, SAP solver and time step; the table,
-  which the probe never touches, left out) with ``use_sampled_output_ports=False``.  The station's
-  plant samples its output ports (the default), which gives it abstract state that ``Linearize``
-  refuses; hydroelastic contact with SAP differentiates under AutoDiffXd in Drake 1.51 (derivatives
-  flow through the geometry poses), so no other contact model is needed.  Input: joint torques (7);
-  outputs: the state (14) and the generalized contact forces (7), from which the contact wrench about
-  Io is ``(J J^T)^-1 J tau_c``.
+- **Plant**: a dedicated *analysis plant*, the station's arm, probe and phantom (same models, contact
+  model, SAP solver and time step; the table, which the probe never touches, left out) with
+  ``use_sampled_output_ports=False``.  The station's plant samples its output ports (the default), which
+  gives it abstract state that Drake's linearization refuses.  Input: joint torques (7); outputs: the
+  state (14) and the generalized contact forces (7), from which the contact wrench about Io is
+  ``(J J^T)^-1 J tau_c``.  Two linearizations of its discrete step are offered:
+
+  - ``secant`` (the default, :class:`PlantSteps`): central differences of the double plant with finite
+    steps (1e-5 rad, 1e-3 rad/s, 0.1 N m).  The SAP step with Coulomb friction (0.1) is not smooth at a
+    settled press: within a band a few micrometres wide around the settled state the contact force
+    barely changes with the penetration (on the gel 985 N/m inside, 9.2 kN/m outside; without friction
+    the force is linear in depth).  A force excitation of 0.1-0.5 N moves the probe 10-50 um, far
+    across that band, so the loop sees the secant stiffness, not the local one; the finite steps average
+    over the band the same way (an equivalent linearization at the excitation's scale).
+  - ``taylor`` (``plant_steps=None``): Drake's ``FirstOrderTaylorApproximation`` (the derivatives
+    ``Linearize`` computes, without its equilibrium check, which a pressing arm meets only to ~1e-6).
+    Hydroelastic contact with SAP differentiates under AutoDiffXd in Drake 1.51 (the derivatives flow
+    through the geometry poses).  These are the exact local derivatives: they predict the response to
+    excitations that keep the probe inside the band (a 0.002 N multisine, 0.2 um).
+
 - **Controller: central differences** of its periodic discrete update
   (``EvalUniquePeriodicDiscreteUpdate``), because a Python LeafSystem has no AutoDiffXd conversion.
   The states that feed back are kept: torque (7), force reference and integral (2), the reference pose
@@ -49,6 +60,28 @@ class Equilibrium:
     force_N: float
     wrench: np.ndarray
     residual_velocity: float
+
+
+@dataclass(frozen=True)
+class PlantSteps:
+    """Central-difference steps of the ``secant`` plant linearization (see the module docstring).
+
+    Attributes:
+        q_rad: joint-angle step, rad (about 5 um of probe motion for the shoulder joints).
+        v_rad_s: joint-velocity step, rad/s.
+        tau_nm: joint-torque step, N m.
+    The defaults put each perturbation of the probe across the friction band of the settled press and
+    below the displacement of a 0.1-0.5 N force excitation; steps 3x smaller or larger move the gel's
+    gain at 10 Hz by 10-20 % (docs/analysis.md).
+    """
+
+    q_rad: float = 1e-5
+    v_rad_s: float = 1e-3
+    tau_nm: float = 0.1
+
+    def as_dict(self) -> dict:
+        """The steps for a report."""
+        return {"q_rad": self.q_rad, "v_rad_s": self.v_rad_s, "tau_nm": self.tau_nm}
 
 
 @dataclass
@@ -122,11 +155,17 @@ def analysis_plant(scenario: Scenario):
     return builder.Build(), plant
 
 
-def _linearize_plant(scenario: Scenario, x0: np.ndarray, u0: np.ndarray):
+def _linearize_plant(scenario: Scenario, x0: np.ndarray, u0: np.ndarray, steps: PlantSteps | None):
+    """The plant's discrete step ``x+ = A x + B u`` and contact torques ``tau_c = C x + D u`` around
+    ``(x0 (14,), u0 (7,))``: Drake's Taylor approximation (``steps`` None) or central differences with
+    ``steps``.  Returns ``A (14, 14), B (14, 7), C (7, 14), D (7, 7), tau_c0 (7,)`` and the residual
+    ``max |x+ - x0|`` at the operating point."""
     diagram, plant = analysis_plant(scenario)
     context = diagram.CreateDefaultContext()
     plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(context), x0)
     diagram.get_input_port(0).FixValue(context, u0)
+    if steps is not None:
+        return _secant_plant(diagram, plant, context, x0, u0, steps)
     out = {}
     for port in (0, 1):
         lin = FirstOrderTaylorApproximation(diagram, context, input_port_index=diagram.get_input_port(0).get_index(),
@@ -138,6 +177,79 @@ def _linearize_plant(scenario: Scenario, x0: np.ndarray, u0: np.ndarray):
     residual = float(np.max(np.abs(x_next - x0)))
     tau_c0 = lin_c.C() @ x0 + lin_c.D() @ u0 + lin_c.y0()
     return lin.A(), lin.B(), lin_c.C(), lin_c.D(), tau_c0, residual
+
+
+def _plant_step(diagram, plant, context):
+    """``(x, u) -> (x+ (14,), tau_c (7,))``: one discrete step of the analysis plant and its contact torques."""
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    tau = diagram.get_input_port(0)
+    tau_c = diagram.get_output_port(1)
+
+    def step(x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        plant.SetPositionsAndVelocities(plant_context, x)
+        tau.FixValue(context, u)
+        x_next = diagram.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value().copy()
+        return x_next, tau_c.Eval(context).copy()
+
+    return step
+
+
+def _secant_plant(diagram, plant, context, x0: np.ndarray, u0: np.ndarray, steps: PlantSteps):
+    step = _plant_step(diagram, plant, context)
+    x_next0, tau_c0 = step(x0, u0)
+    nx, nu = len(x0), len(u0)
+    h_x = np.r_[np.full(nx // 2, steps.q_rad), np.full(nx - nx // 2, steps.v_rad_s)]
+    A, C = np.zeros((nx, nx)), np.zeros((nu, nx))
+    B, D = np.zeros((nx, nu)), np.zeros((nu, nu))
+    for i in range(nx):
+        d = np.zeros(nx)
+        d[i] = h_x[i]
+        (xp, cp), (xm, cm) = step(x0 + d, u0), step(x0 - d, u0)
+        A[:, i], C[:, i] = (xp - xm) / (2 * h_x[i]), (cp - cm) / (2 * h_x[i])
+    for i in range(nu):
+        d = np.zeros(nu)
+        d[i] = steps.tau_nm
+        (xp, cp), (xm, cm) = step(x0, u0 + d), step(x0, u0 - d)
+        B[:, i], D[:, i] = (xp - xm) / (2 * steps.tau_nm), (cp - cm) / (2 * steps.tau_nm)
+    return A, B, C, D, tau_c0, float(np.max(np.abs(x_next0 - x0)))
+
+
+def contact_force_along_axis(scenario: Scenario, eq: Equilibrium, offsets_m: np.ndarray) -> np.ndarray:
+    """The contact force along z_I (N, positive pressing) of one plant step from the settled press with the
+    probe moved ``offsets_m`` (K,) along the desired probe axis (positive: into the tissue), the joint
+    velocities and torques held: the plant's force-penetration curve around the equilibrium (K,)."""
+    from sonographer.diagrams.station import PROBE_FRAME, MakeControlPlant
+
+    diagram, plant = analysis_plant(scenario)
+    context = diagram.CreateDefaultContext()
+    step = _plant_step(diagram, plant, context)
+    control_plant = MakeControlPlant(scenario)
+    frame_I = control_plant.GetFrameByName(PROBE_FRAME)
+    q0 = eq.x[:7]
+    ctx = control_plant.CreateDefaultContext()
+    control_plant.SetPositions(ctx, q0)
+    W = control_plant.world_frame()
+    J = control_plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame_I, np.zeros(3), W, W)
+    n = RigidTransform(eq.X_WI_desired).rotation().matrix()[:, 2]
+    dq = np.linalg.pinv(J) @ np.r_[np.zeros(3), n]  # joint motion per metre of probe travel along n
+    tau0 = eq.controller_state[0]
+    forces = []
+    for offset in np.asarray(offsets_m, float):
+        x = eq.x.copy()
+        x[:7] += offset * dq
+        _, tau_c = step(x, tau0)
+        forces.append(-float(n @ (_wrench_map(control_plant, frame_I, x[:7]) @ tau_c)[3:]))
+    return np.array(forces)
+
+
+def contact_stiffness(scenario: Scenario, eq: Equilibrium, local_m: float = 2.5e-7,
+                      secant_m: float = 2e-5) -> dict:
+    """Slopes of :func:`contact_force_along_axis` over +-``local_m`` (inside the friction band) and
+    +-``secant_m`` (across it), N/m."""
+    f = contact_force_along_axis(scenario, eq, np.array([-local_m, local_m, -secant_m, secant_m]))
+    return {"contact_stiffness_local_N_m": float((f[1] - f[0]) / (2 * local_m)),
+            "contact_stiffness_secant_N_m": float((f[3] - f[2]) / (2 * secant_m)),
+            "local_half_span_m": local_m, "secant_half_span_m": secant_m}
 
 
 def _wrench_map(control_plant, frame_I, q: np.ndarray) -> np.ndarray:
@@ -202,8 +314,11 @@ def _controller_jacobians(controller, eq: Equilibrium, eps: dict[str, float]):
     return Az, Bx, Bw, Bf, float(np.max(np.abs(z_next - z0)))
 
 
-def linearize_loop(scenario: Scenario, eq: Equilibrium | None = None, force_N: float = 5.0) -> LinearLoop:
-    """The closed loop linearized at ``eq`` (default: a 5 N press settled for 3 s)."""
+def linearize_loop(scenario: Scenario, eq: Equilibrium | None = None, force_N: float = 5.0,
+                   plant_steps: PlantSteps | None = PlantSteps()) -> LinearLoop:
+    """The closed loop linearized at ``eq`` (default: a 5 N press settled for 3 s); the plant by central
+    differences with ``plant_steps`` (``secant``) or, with None, by Drake's Taylor approximation
+    (``taylor``, the exact local derivatives)."""
     import control
 
     from sonographer.diagrams.station import PROBE_FRAME, MakeControlPlant, MakeAcquisitionStation
@@ -212,7 +327,7 @@ def linearize_loop(scenario: Scenario, eq: Equilibrium | None = None, force_N: f
         eq = equilibrium_from_press(scenario, force_N)
     dt = scenario.plant.time_step
     tau0 = eq.controller_state[0].copy()
-    A_p, B_p, C_c, D_c, tau_c0, residual = _linearize_plant(scenario, eq.x, tau0)
+    A_p, B_p, C_c, D_c, tau_c0, residual = _linearize_plant(scenario, eq.x, tau0, plant_steps)
     control_plant = MakeControlPlant(scenario)
     frame_I = control_plant.GetFrameByName(PROBE_FRAME)
     q0 = eq.x[:7]
@@ -252,8 +367,10 @@ def linearize_loop(scenario: Scenario, eq: Equilibrium | None = None, force_N: f
     loop = control.ss(A_ol, -B_ol, C, np.zeros((1, 1)), dt, name="loop")
     poles = np.linalg.eigvals(A)
     return LinearLoop(sys=sys, loop=loop, poles_z=poles, plant_residual=residual, equilibrium=eq,
-                      extra={"controller_residual": z_residual, "wrench_residual": float(np.max(np.abs(
-                          P0 @ tau_c0 - eq.wrench)))})
+                      extra={"plant_linearization": "taylor" if plant_steps is None else "secant",
+                             "plant_steps": None if plant_steps is None else plant_steps.as_dict(),
+                             "controller_residual": z_residual, "wrench_residual": float(np.max(np.abs(
+                                 P0 @ tau_c0 - eq.wrench)))})
 
 
 def linear_report(lin: LinearLoop, freqs_hz: np.ndarray) -> dict:
@@ -273,6 +390,8 @@ def linear_report(lin: LinearLoop, freqs_hz: np.ndarray) -> dict:
             "max_pole_magnitude": float(np.max(np.abs(lin.poles_z))),
             "stable": bool(np.max(np.abs(lin.poles_z)) < 1.0),
             "slowest_poles_per_s": [[float(p.real), float(p.imag)] for p in slow],
+            "poles_below_50hz_per_s": [[float(p.real), float(p.imag)] for p in sorted(
+                s[np.abs(s) < 2 * np.pi * 50.0], key=abs) if p.imag >= 0.0],
             "gain_margin": None if not np.isfinite(gm) else float(gm),
             "phase_margin_deg": None if not np.isfinite(pm) else float(pm),
             "phase_crossover_hz": None if not np.isfinite(wpc) else float(wpc / (2 * np.pi)),

@@ -88,7 +88,9 @@ class FrequencyRun:
         signal: the excitation; freqs_hz: (K,) Hz; H: (K,) complex response desired -> true force;
         H_sensed: (K,) desired -> sensed force; bandwidth_hz: -3 dB bandwidth of H (None: above the
         highest excited frequency); rate_limited: True if the force reference hit its rate limit
-        (the response is then not linear); t, force, f_des: logs.
+        (the response is then not linear); t, force, f_des: logs; monitor_periods: how many control
+        periods each limiter of the safety monitor acted during the measured periods (all 0: none of
+        them shaped the response).
     """
 
     signal: Multisine
@@ -102,6 +104,7 @@ class FrequencyRun:
     f_des: np.ndarray
     max_force_N: float
     wall_s: float
+    monitor_periods: dict = field(default_factory=dict)
 
     def report(self) -> dict:
         """The JSON report."""
@@ -114,6 +117,7 @@ class FrequencyRun:
                 "phase_sensed_deg": np.degrees(np.unwrap(np.angle(self.H_sensed))).tolist(),
                 "bandwidth_hz": self.bandwidth_hz, "dc_gain": float(mag[0]),
                 "excitation_max_rate_N_s": self.signal.max_rate_N_s, "rate_limited": self.rate_limited,
+                "monitor_periods_measured": self.monitor_periods,
                 "max_force_N": self.max_force_N, "wall_s": self.wall_s}
 
 
@@ -124,6 +128,7 @@ def run_force_frequency(scenario: Scenario, set_point_N: float = 5.0, f_min_hz: 
     """Contact at the set point (``settle_s``), one period of the multisine to settle, then ``periods``
     measured periods.  The rate budget is 80 % of ``controller.force_rate_limit_n_per_s``."""
     from sonographer.diagrams.press import RunPlan
+    from sonographer.systems.hybrid_controller import MONITOR_NAMES
 
     dt = scenario.plant.time_step
     budget = 0.8 * scenario.controller.force_rate_limit_n_per_s
@@ -138,10 +143,13 @@ def run_force_frequency(scenario: Scenario, set_point_N: float = 5.0, f_min_hz: 
     window = r.t >= start
     ref_gap = np.max(np.abs(r.status[window, 1] - r.f_des[window])) if window.any() else 0.0
     step = scenario.controller.force_rate_limit_n_per_s * dt
+    i0 = int(np.searchsorted(r.t, start - 0.5 * dt))
+    acted = r.monitor[-1] - r.monitor[max(i0 - 1, 0)]
     return FrequencyRun(signal=signal, freqs_hz=signal.freqs_hz, H=H, H_sensed=H_sensed,
                         bandwidth_hz=bandwidth_hz(signal.freqs_hz, H), rate_limited=bool(ref_gap > step + 1e-9),
                         t=r.t, force=r.force, f_des=r.f_des, max_force_N=float(np.max(r.force_norm)),
-                        wall_s=float(r.extra["wall_time_s"]))
+                        wall_s=float(r.extra["wall_time_s"]),
+                        monitor_periods={name: int(n) for name, n in zip(MONITOR_NAMES, acted)})
 
 
 def run_lateral_step(scenario: Scenario, force_N: float = 5.0, step_mm: float = 5.0, settle_s: float = 2.0,

@@ -73,13 +73,20 @@ def register(subparsers) -> None:
     lat.set_defaults(func=run_lateral_step)
 
     lin = sub.add_parser("linearize", help="linear model of controller + station around a contact equilibrium",
-                         description="Settle a press, linearize the analysis plant with Drake "
-                                     "(FirstOrderTaylorApproximation) and the controller by central differences, "
-                                     "close the loop; poles, DC gain, bandwidth, margins; with --compare also the "
-                                     "simulated frequency response at the same settings, side by side.")
+                         description="Settle a press, linearize the analysis plant (central differences with finite "
+                                     "steps, 'secant', or Drake's FirstOrderTaylorApproximation, 'taylor') and the "
+                                     "controller by central differences, close the loop; poles, DC gain, bandwidth, "
+                                     "margins; with --compare also the simulated frequency response at the same "
+                                     "settings, side by side.")
     _common(lin)
     lin.add_argument("--force", type=_args.FiniteFloat(0.5, 20.0, unit="N"), default=5.0, help="N (default 5)")
+    lin.add_argument("--plant", choices=("secant", "taylor", "both"), default="secant",
+                     help="plant linearization: 'secant' (finite steps across the friction band; predicts "
+                          "0.1-0.5 N excitations), 'taylor' (exact local derivatives; predicts sub-micrometre "
+                          "excitations) or both (default secant)")
     lin.add_argument("--compare", action="store_true", help="also run force-frequency and compare")
+    lin.add_argument("--amplitude", type=_args.FiniteFloat(0.001, 2.0, unit="N"), default=0.5,
+                     help="largest component amplitude of the --compare excitation, N (default 0.5)")
     lin.set_defaults(func=run_linearize)
 
     rob = sub.add_parser("robustness", help="grid of gains x tissue x sensing, each cell a short step simulation",
@@ -207,54 +214,77 @@ def run_lateral_step(args) -> int:
     return 0
 
 
+def _linear_response(lin, freqs_hz):
+    import numpy as np
+
+    return np.array([complex(lin.sys(np.exp(2j * np.pi * f * lin.sys.dt))) for f in freqs_hz])
+
+
 def run_linearize(args) -> int:
     """Handler of ``sonographer analyze linearize``."""
     import numpy as np
 
     _check_outputs(args)
     from sonographer.analysis.frequency import as_frd, bandwidth_hz
-    from sonographer.analysis.linearize import linear_report, linearize_loop
+    from sonographer.analysis.linearize import (PlantSteps, contact_stiffness, equilibrium_from_press, linear_report,
+                                                linearize_loop)
     from sonographer.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     t0 = time.perf_counter()
-    lin = linearize_loop(scenario, force_N=args.force)
+    eq = equilibrium_from_press(scenario, args.force)
+    kinds = ("secant", "taylor") if args.plant == "both" else (args.plant,)
+    models = {kind: linearize_loop(scenario, eq=eq, plant_steps=PlantSteps() if kind == "secant" else None)
+              for kind in kinds}
     sim = None
     if args.compare:
         from sonographer.analysis.runs import run_force_frequency as run
-        sim = run(scenario, set_point_N=args.force)
+        sim = run(scenario, set_point_N=args.force, amplitude_N=args.amplitude)
         freqs = sim.freqs_hz
     else:
         freqs = np.geomspace(0.25, 100.0, 20)
     report = {"command": "analyze linearize", "scenario": args.scenario, "phantom": scenario.phantom.name,
-              "linear": linear_report(lin, freqs)}
+              "plant": args.plant, "contact": contact_stiffness(scenario, eq)}
     dense = np.geomspace(0.1, 0.499 / scenario.plant.time_step, 400)
-    Hd = np.array([complex(lin.sys(np.exp(2j * np.pi * f * lin.sys.dt))) for f in dense])
-    report["linear"]["bandwidth_dense_hz"] = bandwidth_hz(dense, Hd)
+    for kind, lin in models.items():
+        key = "linear" if kind == kinds[0] else "linear_taylor"
+        report[key] = linear_report(lin, freqs)
+        report[key]["bandwidth_dense_hz"] = bandwidth_hz(dense, _linear_response(lin, dense))
     if sim is not None:
         report["simulated"] = sim.report()
-        H_lin = np.array(report["linear"]["magnitude"])
-        report["comparison"] = {"freqs_hz": sim.freqs_hz.tolist(),
-                                "magnitude_ratio_linear_over_simulated": (H_lin / np.abs(sim.H)).tolist(),
-                                "low_frequency_gain_simulated": float(abs(sim.H[0])),
-                                "low_frequency_gain_linear": float(H_lin[0])}
+        report["comparison"] = {"freqs_hz": sim.freqs_hz.tolist(), "excitation_amplitude_N": args.amplitude,
+                                "low_frequency_gain_simulated": float(abs(sim.H[0]))}
+        for kind in kinds:
+            key = "linear" if kind == kinds[0] else "linear_taylor"
+            H_lin = np.array(report[key]["magnitude"])
+            report["comparison"][f"magnitude_ratio_{kind}_over_simulated"] = (H_lin / np.abs(sim.H)).tolist()
+            report["comparison"][f"low_frequency_gain_{kind}"] = float(H_lin[0])
     report["wall_s"] = time.perf_counter() - t0
-    lr = report["linear"]
-    print(f"linear model: stable {lr['stable']} (largest |z| {lr['max_pole_magnitude']:.6f}), DC gain "
-          f"{lr['dc_gain']:.4f}, -3 dB bandwidth {_fmt(lr['bandwidth_dense_hz'], 1)} Hz, gain margin "
-          f"{_fmt(lr['gain_margin'], 2)}, phase margin {_fmt(lr['phase_margin_deg'], 1)} deg")
+    c = report["contact"]
+    print(f"contact stiffness along z_I: {c['contact_stiffness_local_N_m']:.0f} N/m over +-"
+          f"{c['local_half_span_m'] * 1e6:g} um, {c['contact_stiffness_secant_N_m']:.0f} N/m over +-"
+          f"{c['secant_half_span_m'] * 1e6:g} um")
+    for kind in kinds:
+        lr = report["linear" if kind == kinds[0] else "linear_taylor"]
+        print(f"linear model ({kind}): stable {lr['stable']} (largest |z| {lr['max_pole_magnitude']:.6f}), DC gain "
+              f"{lr['dc_gain']:.4f}, -3 dB bandwidth {_fmt(lr['bandwidth_dense_hz'], 1)} Hz, gain at {freqs[0]:g} Hz "
+              f"{lr['magnitude'][0]:.4f}, gain margin {_fmt(lr['gain_margin'], 2)}, phase margin "
+              f"{_fmt(lr['phase_margin_deg'], 1)} deg")
     if sim is not None:
-        print(f"simulated: -3 dB bandwidth {_fmt(sim.bandwidth_hz, 1)} Hz, gain at {freqs[0]:g} Hz "
-              f"{abs(sim.H[0]):.4f} (linear {lr['magnitude'][0]:.4f})")
-    if args.plot:
-        from sonographer.analysis.plots import plot_bode
-        items = [as_frd(sim.freqs_hz, sim.H, "simulated")] if sim is not None else []
-        omega = 2 * np.pi * (sim.freqs_hz if sim is not None else freqs)
-        import control
-        items.append(control.frd(np.array([complex(lin.sys(np.exp(1j * w * lin.sys.dt))) for w in omega]), omega,
-                                 name="linear model"))
-        plot_bode(items, args.plot, f"desired -> contact force, {scenario.phantom.name}")
+        print(f"simulated ({args.amplitude:g} N multisine): -3 dB bandwidth {_fmt(sim.bandwidth_hz, 1)} Hz, gain at "
+              f"{freqs[0]:g} Hz {abs(sim.H[0]):.4f}, rate limited: {sim.rate_limited}")
     _write(args, report, "linearize")
+    if args.plot:
+        import control
+
+        from sonographer.analysis.plots import plot_bode
+        # python-control refuses '.' in system names: the amplitude is given in mN
+        items = [as_frd(sim.freqs_hz, sim.H, f"simulated {args.amplitude * 1e3:.0f} mN")] if sim is not None else []
+        f_plot = sim.freqs_hz if sim is not None else freqs
+        for kind, lin in models.items():
+            items.append(control.frd(_linear_response(lin, f_plot), 2 * np.pi * f_plot, name=f"linear ({kind})"))
+        plot_bode(items, args.plot, f"desired -> contact force, {scenario.phantom.name}")
+        print(f"linearize: wrote {args.plot}", file=sys.stderr)
     return 0
 
 
