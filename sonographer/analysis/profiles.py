@@ -86,7 +86,8 @@ def sampled_force_plan(X_WI_surface: np.ndarray, lead: list[tuple[float, float]]
     knot per sample, held until the next: the excitation of a frequency-response run).
 
     Args:
-        t_signal_s: (K,) increasing sample times relative to the end of the lead-in, s.
+        t_signal_s: (K,) increasing sample times relative to the end of the settling press before the
+            excitation, s.
         force_signal_N: (K,) desired force at those times, N (each >= 0).
     """
     base = force_segments_plan(X_WI_surface, lead, approach)
